@@ -1,0 +1,41 @@
+# Experiment 1 of Wang et al. 2020 (section 5.2, Fig. 10/11): a UR10 under RTDE speedL
+# touches a balloon at 0.03 m/s and holds F_d = 10 N. Gains as published.
+controller:
+  mass: 10.0
+  kp1: 1000.0
+  kd: 10.0
+  kp2: 10.0
+  bf: 50.0
+  lambda: 20000.0
+  bv_max: .inf
+  force_setpoint: 10.0
+learning:
+  method: lbfgs
+  z0: [50.0, 0.0]
+  delta1: 0.1
+  delta2: 0.5
+  epsilon: 0.1
+trial:
+  rate_hz: 100.0
+  approach_speed: 0.03
+  duration: 6.0
+safety:
+  max_force: 40.0
+  max_speed: 0.25     # the contact transient of the published gains peaks near 0.2 m/s
+robot:
+  axis: [0.0, 0.0, -1.0]
+  profile: cb3
+  start_distance: 0.03
+sensor:
+  kind: udp
+  rate_hz: 100.0       # the paper's 0.01 s acquisition period
+# The paper gives no truth for the balloon. A party balloon of ~25 cm pressed by a flat tool
+# is a few hundred N/m near its working point and lightly damped: we take 500 N/m and
+# 5 N s/m (x_fd = F_d / k_e = 2 cm, which matches the centimetre-scale indentation of Fig. 11).
+environment:
+  model: kelvin-voigt
+  stiffness: 500.0
+  damping: 5.0
+  force_noise: 0.05
+simulation:
+  plant: speedl

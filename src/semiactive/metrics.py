@@ -1,0 +1,62 @@
+"""Trial metrics from a recorded trace (``docs/interfaces.md``, ``summary.json``).
+
+Pure: takes column arrays (as :func:`semiactive.recorder.read_csv` returns), returns numbers.
+All metrics refer to the contact phase (phase 2): the hold that starts at first contact.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .pipeline import PHASE_CONTACT
+
+BAND = 0.05  # settling band: +/-5 % of F_d
+
+
+def percentiles(values, qs=(50, 99)) -> list[float | None]:
+    """Percentiles of ``values`` (None when empty)."""
+    arr = np.asarray(values, dtype=float)
+    arr = arr[np.isfinite(arr)]
+    if arr.size == 0:
+        return [None for _ in qs]
+    return [float(np.percentile(arr, q)) for q in qs]
+
+
+def trial_metrics(cols: dict[str, np.ndarray], force_setpoint: float) -> dict:
+    """contact_time_s, peak_force_N, overshoot_pct, settling_time_s, contact_losses,
+    final_force_N, k_e_estimate, b_e_estimate, samples."""
+    t = cols["timestamp"]
+    force = cols["F"]
+    phase = cols["phase"]
+    contact = cols["in_contact"] > 0.5
+    out: dict = {"contact_time_s": None, "peak_force_N": None, "overshoot_pct": None,
+                 "settling_time_s": None, "contact_losses": 0, "final_force_N": None,
+                 "k_e_estimate": None, "b_e_estimate": None, "samples": int(t.size)}
+    hold = phase == PHASE_CONTACT
+    if not hold.any():
+        return out
+    i0 = int(np.argmax(hold))
+    t_c = float(t[i0])
+    out["contact_time_s"] = t_c - float(t[0])
+    idx = np.nonzero(hold)[0]
+    f = force[idx]
+    th = t[idx]
+    peak = float(np.nanmax(f))
+    out["peak_force_N"] = peak
+    out["overshoot_pct"] = max(0.0, (peak - force_setpoint) / force_setpoint * 100.0)
+    outside = np.abs(f - force_setpoint) > BAND * force_setpoint
+    if not outside[-1]:
+        last_out = np.nonzero(outside)[0]
+        out["settling_time_s"] = 0.0 if last_out.size == 0 else float(th[last_out[-1] + 1] - t_c) \
+            if last_out[-1] + 1 < th.size else None
+    c = contact[idx]
+    out["contact_losses"] = int(np.sum(c[:-1] & ~c[1:]))
+    last = th >= th[-1] - 0.5
+    out["final_force_N"] = float(np.nanmean(f[last]))
+    k = cols["k_hat"][idx]
+    b = cols["b_hat"][idx]
+    out["k_e_estimate"] = float(k[-1]) if math.isfinite(k[-1]) else None
+    out["b_e_estimate"] = float(b[-1]) if math.isfinite(b[-1]) else None
+    return out

@@ -1,0 +1,276 @@
+"""The per-cycle pipeline and the trial phases, identical in simulation, against the mock and
+on the robot.
+
+Per cycle: supervise -> detect contact -> estimate -> control -> admittance -> clamp. Pure:
+the caller supplies a :class:`~semiactive.safety.Measurement` and sends the returned axis
+speed; no sockets, clocks or files here.
+
+Coordinates. ``s`` is the TCP travel from the start pose along the contact axis [m]
+(positive toward the surface). The surface is not known on a real robot: contact is declared
+when the measured force first reaches ``trial.contact_threshold``; the surface travel
+``s_surf`` is then estimated as the zero-force intercept of a straight line fitted to the
+(s, F) samples of the last few cycles whose force exceeds the noise floor (a quarter of the
+threshold), falling back to the travel at the first of those samples. With a known surface
+(``trial.surface_distance``) that distance is used instead. The paper's coordinate is then
+``x = s - s_surf`` (``x > 0`` penetration). When the estimator also fits an offset
+(``learning.offset``), the fitted surface offset refines ``x_fd`` (the controller then aims
+at ``x0_hat + F_d / k_hat``).
+
+Phases (numeric codes in ``trial.csv``): 1 approach (position control on a trapezoidal
+reference toward the surface, eq. 3 top), 2 contact (force control with semi-active damping
+and online learning, eq. 9; held for ``trial.duration`` after first contact), 3 retract
+(position control back to the start), 4 done, 5 stopped (a supervisor stop). Phase 0
+(zeroing the sensor) belongs to the hardware runner. A contact lost during phase 2 switches
+to position control on a fresh approach reference starting at the current travel and speed
+(the paper's switching rule, with the reference restarted instead of continuing into the
+surface) and counts as a contact loss.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+from . import safety
+from .control import Gains, HybridController, Reference, admittance_step, approach_reference
+from .estimation import (
+    Estimate,
+    FixedEstimator,
+    LbfgsEstimator,
+    RlsEstimator,
+    TimeAligner,
+    safe_x_fd,
+)
+from .safety import Limits, Measurement, Supervisor
+
+PHASE_ZERO, PHASE_APPROACH, PHASE_CONTACT, PHASE_RETRACT, PHASE_DONE, PHASE_STOPPED = range(6)
+RETRACT_GAIN = 4.0  # [1/s] retract speed per metre of remaining travel
+PHASE_NAMES = {PHASE_ZERO: "zero", PHASE_APPROACH: "approach", PHASE_CONTACT: "contact",
+               PHASE_RETRACT: "retract", PHASE_DONE: "done", PHASE_STOPPED: "stopped"}
+
+
+def build_estimator(cfg, truth_stiffness: float | None = None):
+    """The estimator named by ``cfg.learning.method``.
+
+    ``known`` uses ``truth_stiffness`` (the environment truth; the simulator and the mock
+    pass it, a real trial cannot); ``fixed`` uses ``learning.stiffness`` (or ``z0[0]``);
+    ``none`` uses ``z0[0]``.
+    """
+    lc = cfg.learning
+    if lc.method == "lbfgs":
+        return LbfgsEstimator(z0=tuple(lc.z0), delta1=lc.delta1, delta2=lc.delta2,
+                              epsilon=lc.epsilon, window=lc.window, memory=lc.memory,
+                              max_iterations=lc.max_iterations, offset=lc.offset)
+    if lc.method == "rls":
+        return RlsEstimator(z0=tuple(lc.z0), forgetting=lc.forgetting, offset=lc.offset)
+    if lc.method == "known":
+        if truth_stiffness is None:
+            raise ValueError("learning.method 'known' needs the environment truth "
+                             "(simulation or mock only)")
+        return FixedEstimator(truth_stiffness, 0.0)
+    if lc.method == "fixed":
+        return FixedEstimator(lc.stiffness if lc.stiffness is not None else lc.z0[0], 0.0)
+    return FixedEstimator(lc.z0[0], lc.z0[1])
+
+
+@dataclass(frozen=True)
+class CycleResult:
+    """What one cycle decided; every field is logged.
+
+    v_cmd: commanded axis speed [m/s] after the clamp (0 when stopped); phase: code;
+    stop_reason: set on the cycle that stops; x: penetration [m] (NaN before contact);
+    x_d: free-motion reference travel [m]; f_c: commanded force [N]; bv: virtual damping
+    [N s/m]; x_fd: force set point position [m]; estimate: current impedance estimate.
+    """
+
+    v_cmd: float
+    phase: int
+    stop_reason: str | None
+    in_contact: bool
+    x: float
+    x_d: float
+    f_c: float
+    bv: float
+    x_fd: float
+    estimate: Estimate
+
+
+class SurfaceDetector:
+    """Contact detection by force threshold with hysteresis, and the surface estimate."""
+
+    def __init__(self, threshold: float, release: float, known_surface: float | None,
+                 history: int = 6) -> None:
+        self.threshold = threshold
+        self.release = release
+        self.known_surface = known_surface
+        self._hist: deque[tuple[float, float]] = deque(maxlen=history)
+        self.surface: float | None = known_surface
+        self.in_contact = False
+
+    def update(self, s: float, force: float) -> bool:
+        """Feed one (travel [m], force [N]) sample; returns the contact state."""
+        self._hist.append((s, force))
+        if self.in_contact:
+            if force < self.release:
+                self.in_contact = False
+        elif force >= self.threshold:
+            self.in_contact = True
+            if self.surface is None:
+                self.surface = self._estimate_surface()
+        return self.in_contact
+
+    def _estimate_surface(self) -> float:
+        floor = 0.25 * self.threshold
+        pts = [(s, f) for s, f in self._hist if f > floor]
+        s_last = pts[-1][0]
+        if len(pts) >= 2:
+            n = len(pts)
+            ms = sum(p[0] for p in pts) / n
+            mf = sum(p[1] for p in pts) / n
+            sxx = sum((p[0] - ms) ** 2 for p in pts)
+            sxf = sum((p[0] - ms) * (p[1] - mf) for p in pts)
+            if sxx > 0.0 and sxf > 0.0:
+                slope = sxf / sxx
+                s0 = ms - mf / slope
+                # never put the surface beyond the contact sample, nor implausibly far before
+                # the first loaded sample
+                if pts[0][0] - 0.05 <= s0 <= s_last:
+                    return s0
+        return pts[0][0]
+
+
+class ContactPipeline:
+    """The per-cycle pipeline of one trial. Construct, then call :meth:`step` every period."""
+
+    def __init__(self, cfg, estimator, start_time: float = 0.0) -> None:
+        self.cfg = cfg
+        self.period = 1.0 / cfg.trial.rate_hz
+        self.gains = Gains.from_config(cfg.controller)
+        self.controller = HybridController(self.gains)
+        self.supervisor = Supervisor(Limits.from_config(cfg))
+        self.estimator = estimator
+        self.aligner = TimeAligner()
+        self.detector = SurfaceDetector(cfg.trial.contact_threshold, cfg.trial.release_threshold,
+                                        cfg.trial.surface_distance)
+        self.k_prior = float(cfg.learning.z0[0])
+        self.phase = PHASE_APPROACH
+        self.v_cmd = 0.0
+        self.t0 = start_time
+        self._ref_t0 = start_time
+        self._ref_s0 = 0.0
+        self._ref_v0 = 0.0
+        self.first_contact_t: float | None = None
+        self.contact_losses = 0
+        self._last_force_t = -math.inf
+        self.stop_reason: str | None = None
+        self.x_fd = cfg.controller.force_setpoint / self.k_prior
+        self._use_command_velocity = cfg.controller.velocity_source == "command"
+
+    # -- references -------------------------------------------------------------------------
+    def _restart_reference(self, t: float, s: float, v: float) -> None:
+        self._ref_t0, self._ref_s0, self._ref_v0 = t, s, v
+
+    def _reference(self, t: float) -> Reference:
+        """Free-motion reference toward the surface (travel [m], speed, acceleration)."""
+        tc = self.cfg.trial
+        tau = t - self._ref_t0
+        if self._ref_v0 > 0.0:  # restarted while still moving inward: cruise on
+            return Reference(self._ref_s0 + tc.approach_speed * tau, tc.approach_speed, 0.0)
+        return approach_reference(tau, self._ref_s0, tc.approach_speed, tc.approach_accel)
+
+    # -- the cycle --------------------------------------------------------------------------
+    def stop(self, reason: str) -> None:
+        """Stop from outside the pipeline (signal, overrun, lost robot)."""
+        if self.stop_reason is None:
+            self.stop_reason = reason
+        self.phase = PHASE_STOPPED
+        self.v_cmd = 0.0
+
+    def step(self, m: Measurement) -> CycleResult:
+        """One control cycle. Returns the axis speed to command and everything to log."""
+        est = self.estimator.estimate
+        if self.phase in (PHASE_STOPPED, PHASE_DONE):
+            return self._result(0.0, None, False, math.nan, m.s, 0.0, 0.0, est)
+
+        surface = self.detector.surface
+        reason = self.supervisor.check(m, surface)
+        if reason is None and self.phase == PHASE_APPROACH and self.first_contact_t is None \
+                and m.t - self.t0 > self.cfg.trial.max_approach_time:
+            reason = safety.WORKSPACE
+        if reason is not None:
+            self.stop(reason)
+            return self._result(0.0, reason, False, math.nan, m.s, 0.0, 0.0, est)
+
+        force_ok = m.force_valid and math.isfinite(m.force)
+        force = m.force if force_ok else 0.0
+        was_contact = self.detector.in_contact
+        in_contact = self.detector.update(m.s, force) if force_ok else was_contact
+        surface = self.detector.surface
+        self.aligner.push(m.t, m.s, m.sdot)
+
+        if in_contact and self.first_contact_t is None:
+            self.first_contact_t = m.t
+            self.phase = PHASE_CONTACT
+        if was_contact and not in_contact and self.phase == PHASE_CONTACT:
+            self.contact_losses += 1
+            self._restart_reference(m.t, m.s, max(m.sdot, 0.0))
+        if self.phase == PHASE_CONTACT and m.t - self.first_contact_t >= self.cfg.trial.duration:
+            if self.cfg.trial.retract:
+                self.phase = PHASE_RETRACT
+                self._restart_reference(m.t, m.s, 0.0)
+            else:
+                self.phase = PHASE_DONE
+                self.stop_reason = safety.COMPLETED
+                self.v_cmd = 0.0
+                return self._result(0.0, safety.COMPLETED, in_contact, math.nan, m.s, 0.0,
+                                    0.0, est)
+
+        x = m.s - surface if surface is not None else math.nan
+        # learn from each new, valid force sample while in contact during the hold
+        if self.phase == PHASE_CONTACT and in_contact and force_ok \
+                and m.force_t > self._last_force_t:
+            self._last_force_t = m.force_t
+            aligned = self.aligner.at(m.force_t)
+            xs, xsdot = aligned if aligned is not None else (m.s, m.sdot)
+            est = self.estimator.update(xs - surface, xsdot, force)
+        self.x_fd = est.x0 + safe_x_fd(est, self.gains.force_setpoint, self.k_prior,
+                                       self.cfg.learning.k_min, self.cfg.learning.k_max)
+
+        xdot = self.v_cmd if self._use_command_velocity else m.sdot
+        if self.phase == PHASE_RETRACT:
+            return self._retract(m, in_contact, x, est)
+        if self.phase == PHASE_CONTACT and in_contact:
+            out = self.controller.force(True, x, xdot, force, self.x_fd)
+            x_d = m.s
+        else:
+            ref = self._reference(m.t)
+            out = self.controller.force(False, m.s, xdot, force, self.x_fd, ref.x, ref.v,
+                                        ref.a)
+            x_d = ref.x
+        f_e = force if in_contact else 0.0
+        v = admittance_step(self.v_cmd, out.f_c, f_e, self.gains.mass, self.period)
+        v_clamped, reason = self.supervisor.clamp(v)
+        if reason is not None:
+            self.stop(reason)
+            return self._result(0.0, reason, in_contact, x, x_d, out.f_c, out.bv, est)
+        self.v_cmd = v_clamped
+        return self._result(self.v_cmd, None, in_contact, x, x_d, out.f_c, out.bv, est)
+
+    def _retract(self, m: Measurement, in_contact: bool, x: float, est: Estimate
+                 ) -> CycleResult:
+        """Back to the start pose: ``v = -clip(RETRACT_GAIN * s, retract_speed)``, rate-limited
+        by ``trial.approach_accel``. Not the paper's law: a first-order, well-damped move."""
+        tc = self.cfg.trial
+        want = -max(-tc.retract_speed, min(tc.retract_speed, RETRACT_GAIN * m.s))
+        dv = tc.approach_accel * self.period
+        self.v_cmd = max(self.v_cmd - dv, min(self.v_cmd + dv, want))
+        if abs(m.s) < 5e-4 and abs(m.sdot) < 2e-3 and not in_contact:
+            self.phase = PHASE_DONE
+            self.stop_reason = safety.COMPLETED
+            self.v_cmd = 0.0
+            return self._result(0.0, safety.COMPLETED, in_contact, x, 0.0, 0.0, 0.0, est)
+        return self._result(self.v_cmd, None, in_contact, x, 0.0, 0.0, 0.0, est)
+
+    def _result(self, v, reason, in_contact, x, x_d, f_c, bv, est) -> CycleResult:
+        return CycleResult(v, self.phase, reason, in_contact, x, x_d, f_c, bv, self.x_fd, est)

@@ -1,0 +1,147 @@
+"""Safety supervisor: every measurement and every speed command passes through it.
+
+Pure code: it takes numbers (a :class:`Measurement` and a candidate command) and returns a
+verdict. A verdict with a ``stop_reason`` ends the trial; the caller then sends
+``speedStop`` before anything else. Stop reasons are the names in ``docs/interfaces.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+# Stop reasons (docs/interfaces.md); 'internal_error' is ours: a non-finite command.
+COMPLETED = "completed"
+FORCE_LIMIT = "force_limit"
+SPEED_LIMIT = "speed_limit"
+WORKSPACE = "workspace"
+SENSOR_STALE = "sensor_stale"
+SENSOR_INVALID = "sensor_invalid"
+ROBOT_DISCONNECTED = "robot_disconnected"
+PROTECTIVE_STOP = "protective_stop"
+INTERRUPTED = "interrupted"
+OVERRUN = "overrun"
+INTERNAL_ERROR = "internal_error"
+
+#: reasons after which the robot must not be moved again (no retract)
+NO_RETRACT = frozenset({PROTECTIVE_STOP, ROBOT_DISCONNECTED, FORCE_LIMIT, INTERNAL_ERROR,
+                        SENSOR_INVALID, SENSOR_STALE, WORKSPACE})
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One control cycle's view of the world, on the contact axis.
+
+    t: cycle time [s] on the trial's monotonic clock; s: TCP travel from the start pose along
+    the axis [m] (positive toward the surface); sdot: its rate [m/s] (reported TCP speed);
+    force: contact force along the axis [N], bias removed, positive pushing into the surface;
+    force_t: when that force was measured [s], same clock (receive time minus the sensor's
+    latency); force_valid: the sensor's status, checksum and finiteness were fine;
+    robot_ok: connected and program running; protective_stop: the robot's safety system
+    stopped it (protective or emergency stop).
+    """
+
+    t: float
+    s: float
+    sdot: float
+    force: float
+    force_t: float
+    force_valid: bool = True
+    robot_ok: bool = True
+    protective_stop: bool = False
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Safety limits; see :class:`semiactive.config.SafetyConfig` for units."""
+
+    max_force: float
+    max_speed: float
+    speed_clamp_cycles: int
+    max_penetration: float
+    max_travel: float
+    stale_periods: int
+    invalid_samples: int
+    overrun_cycles: int
+    period: float  # control period [s]
+
+    @classmethod
+    def from_config(cls, cfg) -> Limits:  # cfg: Config
+        s = cfg.safety
+        return cls(s.max_force, s.max_speed, s.speed_clamp_cycles, s.max_penetration,
+                   s.max_travel, s.stale_periods, s.invalid_samples, s.overrun_cycles,
+                   1.0 / cfg.trial.rate_hz)
+
+
+class Supervisor:
+    """Checks measurements, clamps commands, counts persistent conditions."""
+
+    def __init__(self, limits: Limits) -> None:
+        self.limits = limits
+        self.reset()
+
+    def reset(self) -> None:
+        self._invalid_run = 0
+        self._clamp_run = 0
+        self._overrun_run = 0
+        self._last_t: float | None = None
+        self._last_force_t: float | None = None
+        self._last_new_t: float | None = None
+        self.clamped_cycles = 0
+
+    def check(self, m: Measurement, surface_s: float | None) -> str | None:
+        """Stop reason for this measurement, or None. ``surface_s``: detected surface travel
+        [m] (None before first contact)."""
+        lim = self.limits
+        if m.protective_stop:
+            return PROTECTIVE_STOP
+        if not m.robot_ok:
+            return ROBOT_DISCONNECTED
+        if not (math.isfinite(m.t) and math.isfinite(m.s) and math.isfinite(m.sdot)):
+            return ROBOT_DISCONNECTED if not math.isfinite(m.s) else INTERNAL_ERROR
+        if self._last_t is not None and m.t < self._last_t:
+            return INTERNAL_ERROR  # the clock went backwards
+        self._last_t = m.t
+        valid = m.force_valid and math.isfinite(m.force) and math.isfinite(m.force_t)
+        if valid:
+            self._invalid_run = 0
+            if self._last_force_t is None or m.force_t > self._last_force_t:
+                self._last_force_t = m.force_t
+                self._last_new_t = m.t
+        else:
+            self._invalid_run += 1
+            if self._invalid_run >= lim.invalid_samples:
+                return SENSOR_INVALID
+        if self._last_new_t is None:
+            self._last_new_t = m.t
+        if m.t - self._last_new_t > lim.stale_periods * lim.period + 1e-9:
+            return SENSOR_STALE
+        if valid and abs(m.force) > lim.max_force:
+            return FORCE_LIMIT
+        if m.s > lim.max_travel or m.s < -lim.max_travel:
+            return WORKSPACE
+        if surface_s is not None and m.s - surface_s > lim.max_penetration:
+            return WORKSPACE
+        return None
+
+    def clamp(self, v: float) -> tuple[float, str | None]:
+        """Clamp a commanded axis speed [m/s]; returns (speed, stop reason or None)."""
+        if not math.isfinite(v):
+            return 0.0, INTERNAL_ERROR
+        lim = self.limits.max_speed
+        if abs(v) > lim:
+            self._clamp_run += 1
+            self.clamped_cycles += 1
+            v = math.copysign(lim, v)
+            if self._clamp_run >= self.limits.speed_clamp_cycles:
+                return v, SPEED_LIMIT
+        else:
+            self._clamp_run = 0
+        return v, None
+
+    def cycle_timing(self, late: bool) -> str | None:
+        """Report whether this cycle overran its period; several in a row stop the trial."""
+        self._overrun_run = self._overrun_run + 1 if late else 0
+        if self._overrun_run >= self.limits.overrun_cycles:
+            return OVERRUN
+        return None

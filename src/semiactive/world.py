@@ -1,0 +1,176 @@
+"""Robot plants and the work cell, shared by the simulator and the mock UR controller.
+
+Frames and units: poses and speeds are in the robot base frame, SI units (m, m/s, rad,
+rad/s). A 6-vector pose is ``[x, y, z, rx, ry, rz]`` with a rotation vector, as RTDE reports
+``actual_TCP_pose``; a 6-vector speed is ``[vx, vy, vz, wx, wy, wz]``.
+
+Two plants:
+
+* :class:`SpeedLRobot` -- a UR arm under RTDE ``speedL``: position-stiff (contact forces do
+  not push it back), the TCP speed slews toward the commanded target at the commanded
+  acceleration, the pose integrates the speed. The caller ticks it at the robot controller
+  rate (CB3 125 Hz, e-Series 500 Hz); commands take effect at a tick.
+* :class:`ForceDrivenMass` -- the paper's eq. (1): ``M xdd + b xdot + F_e = F_c`` on one axis.
+
+:class:`WorkCell` puts a :class:`SpeedLRobot` in front of a flat surface whose inward normal is
+the contact axis, and evaluates the contact force with a
+:class:`~semiactive.environment.ContactModel`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .environment import ContactModel
+
+
+def _slew3(cur: list[float], tgt: list[float], max_step: float) -> list[float]:
+    """Move 3-vector ``cur`` toward ``tgt`` by at most ``max_step`` (Euclidean norm)."""
+    d0, d1, d2 = tgt[0] - cur[0], tgt[1] - cur[1], tgt[2] - cur[2]
+    dist = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    if dist <= max_step:
+        return list(tgt)
+    f = max_step / dist
+    return [cur[0] + d0 * f, cur[1] + d1 * f, cur[2] + d2 * f]
+
+
+@dataclass
+class SpeedLRobot:
+    """UR TCP kinematics under ``speedL``.
+
+    pose: TCP pose [m, rad] (6,); speed: TCP speed [m/s, rad/s] (6,); target: commanded
+    TCP speed held until replaced; accel: commanded acceleration [m/s^2] (the same number is
+    used for the rotational part in rad/s^2, as URScript's ``speedl`` does).
+    The linear and rotational parts slew independently. The pose is integrated with the
+    trapezoidal rule, exact for a piecewise-linear speed.
+    """
+
+    pose: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    speed: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    target: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    accel: float = 1.0
+
+    def __post_init__(self) -> None:
+        self.pose = np.asarray(self.pose, dtype=float).copy()
+        self.speed = np.asarray(self.speed, dtype=float).copy()
+        self.target = np.asarray(self.target, dtype=float).copy()
+
+    def speed_l(self, target: np.ndarray, accel: float) -> None:
+        """Latch a new speed target [m/s, rad/s] (6,) and acceleration [m/s^2]."""
+        t = np.asarray(target, dtype=float)
+        if t.shape != (6,) or not np.all(np.isfinite(t)) or not math.isfinite(accel):
+            raise ValueError("speedL target must be 6 finite numbers with a finite acceleration")
+        self.target = t.copy()
+        self.accel = abs(float(accel))
+
+    def stop(self, decel: float) -> None:
+        """Decelerate to rest at ``decel`` [m/s^2] (``speedStop`` / ``stopL``)."""
+        self.speed_l(np.zeros(6), decel)
+
+    def halt(self) -> None:
+        """Stop at once (protective stop: the brakes, no ramp)."""
+        self.target = np.zeros(6)
+        self.speed = np.zeros(6)
+
+    def tick(self, dt: float) -> None:
+        """Advance ``dt`` [s]: slew the speed toward the target, integrate the pose."""
+        old = self.speed.tolist()
+        tgt = self.target.tolist()
+        step = self.accel * dt
+        new = _slew3(old[:3], tgt[:3], step) + _slew3(old[3:], tgt[3:], step)
+        h = 0.5 * dt
+        pose = self.pose.tolist()
+        self.pose = np.array([p + h * (a + b) for p, a, b in zip(pose, old, new)])
+        self.speed = np.array(new)
+
+
+@dataclass
+class ForceDrivenMass:
+    """The paper's 1-DOF plant, eq. (1): ``M xdd + b xdot + F_e(x, xdot) = F_c``.
+
+    x: position along the contact axis [m] (surface at 0); v: its rate [m/s]; mass [kg];
+    friction: viscous b [N s/m]. :meth:`advance` integrates with classical RK4 under a
+    constant ``F_c`` (the zero-order hold of a digital controller).
+    """
+
+    contact: ContactModel
+    mass: float = 1.0
+    friction: float = 0.0
+    x: float = -1.0
+    v: float = 0.0
+
+    def _acc(self, x: float, v: float, f_c: float) -> float:
+        return (f_c - self.friction * v - self.contact.force(x, v)) / self.mass
+
+    def advance(self, f_c: float, dt: float) -> None:
+        """Integrate one step of ``dt`` [s] with the commanded force ``f_c`` [N]."""
+        x, v = self.x, self.v
+        a1 = self._acc(x, v, f_c)
+        a2 = self._acc(x + 0.5 * dt * v, v + 0.5 * dt * a1, f_c)
+        v2 = v + 0.5 * dt * a1
+        a3 = self._acc(x + 0.5 * dt * v2, v + 0.5 * dt * a2, f_c)
+        v3 = v + 0.5 * dt * a2
+        a4 = self._acc(x + dt * v3, v + dt * a3, f_c)
+        v4 = v + dt * a3
+        self.x = x + dt / 6.0 * (v + 2 * v2 + 2 * v3 + v4)
+        self.v = v + dt / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+
+    def contact_force(self) -> float:
+        """Reaction force [N] at the current state."""
+        return self.contact.force(self.x, self.v)
+
+
+@dataclass
+class WorkCell:
+    """A :class:`SpeedLRobot` facing a flat surface.
+
+    axis: unit contact axis in the base frame (the direction the tool pushes);
+    surface_point: a point of the undeformed surface [m] in the base frame; the surface is
+    the plane through it normal to ``axis``. Penetration ``x = axis . (p - surface_point)``.
+    The wrench on the tool (base frame) is ``-F * axis`` with zero torque: the tool tip is the
+    TCP and the surface is frictionless.
+    """
+
+    robot: SpeedLRobot
+    contact: ContactModel
+    axis: np.ndarray
+    surface_point: np.ndarray
+
+    def __post_init__(self) -> None:
+        a = np.asarray(self.axis, dtype=float)
+        self.axis = a / np.linalg.norm(a)
+        self.surface_point = np.asarray(self.surface_point, dtype=float)
+
+    def penetration(self) -> tuple[float, float]:
+        """Penetration [m] and its rate [m/s] along the axis."""
+        x = float(self.axis @ (self.robot.pose[:3] - self.surface_point))
+        xdot = float(self.axis @ self.robot.speed[:3])
+        return x, xdot
+
+    def contact_force(self) -> float:
+        """Reaction force magnitude [N] (>= 0)."""
+        return self.contact.force(*self.penetration())
+
+    def wrench_base(self) -> np.ndarray:
+        """Force [N] and torque [N m] that the surface applies to the tool, base frame (6,)."""
+        w = np.zeros(6)
+        w[:3] = -self.contact_force() * self.axis
+        return w
+
+    def tick(self, dt: float) -> None:
+        self.robot.tick(dt)
+
+
+def start_pose_above(axis: np.ndarray, surface_point: np.ndarray, distance: float,
+                     orientation: np.ndarray | None = None) -> np.ndarray:
+    """A TCP pose ``distance`` [m] before the surface along ``-axis`` (6,)."""
+    a = np.asarray(axis, dtype=float)
+    a = a / np.linalg.norm(a)
+    pose = np.zeros(6)
+    pose[:3] = np.asarray(surface_point, dtype=float) - distance * a
+    if orientation is not None:
+        pose[3:] = orientation
+    return pose
