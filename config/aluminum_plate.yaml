@@ -7,7 +7,8 @@ controller:
   kp2: 10.0
   bf: 400.0
   lambda: 500000.0
-  bv_max: .inf
+  bv_max: 1500.0       # not given in the paper; lambda * x_fd at impact (~6000 N s/m) would make
+                       # the 100 Hz velocity update diverge (`semiactive check`: stable below ~2100)
   force_setpoint: 50.0
 learning:
   method: lbfgs
@@ -32,15 +33,16 @@ sensor:
   rate_hz: 100.0
 # The plate itself is far stiffer than anything else in the loop: what the controller sees is
 # the series stiffness of plate, OptoForce HEX (an optical sensor with millimetre-scale
-# deflection at its 200 N range, ~1e5 N/m) and the UR10's own joint and link compliance
-# (~1e4..1e5 N/m at the TCP). The paper ran b_f = 1800 at 100 Hz with M = 10 and kp2 = 10,
-# and that loop is only stable for an effective stiffness below about 1.6e4 N/m (see
-# `semiactive check`): so the stiffness the paper's UR10 saw must have been of that order.
-# We take 1e4 N/m (5 mm at 50 N) and 50 N s/m.
+# deflection at its 200 N range) and the UR10's joint and link compliance at the TCP.
+# The paper ran both b_f = 1800 and b_f = 400 (+ lambda = 5e5) at 100 Hz with M = 10 and
+# kp2 = 10; with the ~12 ms loop delay of a CB3 + OptoForce the b_f = 400 loop is only stable
+# below about 4.3e3 N/m and the b_f = 1800 loop below 1.5e4 N/m (`semiactive check`). So the
+# stiffness the paper's UR10 saw must have been of that order: we take 4e3 N/m (12.5 mm at
+# 50 N) and 40 N s/m.
 environment:
   model: kelvin-voigt
-  stiffness: 10000.0
-  damping: 50.0
+  stiffness: 4000.0
+  damping: 40.0
   force_noise: 0.1
 simulation:
   plant: speedl

@@ -18,12 +18,15 @@ learning:
   delta2: 0.5
   epsilon: 0.001
 trial:
-  rate_hz: 1000.0
+  rate_hz: 10000.0         # the paper's section 5.1 is continuous time: b_f = 900 on a 1 kg
+                           # mass needs T < 2M/b (2 ms) to be stable at all; 10 kHz keeps the
+                           # sampled loop close to the continuous one
   approach_speed: 2.0
   approach_accel: 2.0      # x_d = t^2 - 1: constant 2 m/s^2 from rest
   duration: 1.0
   surface_distance: 1.0    # the paper's simulation knows the surface is at x = 0
   contact_threshold: 1.0
+  retract: false
 safety:
   max_force: 1000.0
   max_speed: 10.0
@@ -31,7 +34,7 @@ safety:
   max_travel: 2.0
 sensor:
   kind: sim
-  rate_hz: 1000.0
+  rate_hz: 10000.0
   latency: 0.0
   lowpass_hz: null
 environment:

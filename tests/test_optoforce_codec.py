@@ -51,7 +51,7 @@ def frames(n: int, start: int = 0, step: int = 1, counts=(1, 2, 3, 4, 5, 6)) -> 
 
 def test_config_command_doc_vectors():
     assert encode_config_command(100, 4, False) == bytes.fromhex("AA0032030A040000ED")
-    assert encode_config_command(1000, 1, True) == bytes.fromhex("AA00320301 01FF01E0")
+    assert encode_config_command(1000, 1, True) == bytes.fromhex("AA0032030101FF01E0")
 
 
 @pytest.mark.parametrize(
@@ -123,8 +123,17 @@ def test_counts_saturate_in_encoder():
 
 @pytest.mark.parametrize(
     "sens",
-    [None, (), (1, 2, 3, 4, 5), (1, 2, 3, 4, 5, 6, 7), (1, 1, 1, 1, 1, 0),
-     (1, 1, -1, 1, 1, 1), (1, 1, 1, math.nan, 1, 1), (1, 1, 1, math.inf, 1, 1), ("a",) * 6],
+    [
+        None,
+        (),
+        (1, 2, 3, 4, 5),
+        (1, 2, 3, 4, 5, 6, 7),
+        (1, 1, 1, 1, 1, 0),
+        (1, 1, -1, 1, 1, 1),
+        (1, 1, 1, math.nan, 1, 1),
+        (1, 1, 1, math.inf, 1, 1),
+        ("a",) * 6,
+    ],
 )
 def test_sensitivities_required(sens):
     with pytest.raises(ValueError):

@@ -223,8 +223,9 @@ def test_usb_driver_streams_source(daq):
 def test_usb_zero_and_1khz_counter():
     src = Source(TRUE)
     with MockUsbDaq(src, noise_std=NOISE, seed=4, counter_step="1kHz") as mock:
-        with UsbDaqDriver(mock.port, MOCK_USB_SENSITIVITIES, rate_hz=100, filter_code=0,
-                          zero=True) as drv:
+        with UsbDaqDriver(
+            mock.port, MOCK_USB_SENSITIVITIES, rate_hz=100, filter_code=0, zero=True
+        ) as drv:
             assert mock.configs[-1] == (10, 0, 255)
             assert wait_until(lambda: drv.stats()["frames"] >= 5)
             assert_close(drv.latest().wrench, [0.0] * 6, noise=2 * NOISE)

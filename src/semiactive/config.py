@@ -114,7 +114,7 @@ class RobotConfig:
     axis: list = _f([0.0, 0.0, -1.0], "contact axis, unit vector in the base frame")
     profile: str = _f("cb3", "controller generation: cb3 (125 Hz) or e-series (500 Hz)",
                       choices=("cb3", "e-series"))
-    acceleration: float = _f(1.5, "speedL acceleration [m/s^2]", gt=0.0, hi=10.0)
+    acceleration: float = _f(1.5, "speedL acceleration [m/s^2]", gt=0.0, hi=1000.0)
     speedl_time: float = _f(0.0, "speedL time argument [s]", lo=0.0)
     stop_deceleration: float = _f(2.0, "speedStop deceleration [m/s^2]", gt=0.0, hi=10.0)
     watchdog_hz: float = _f(20.0, "RTDE watchdog minimum input frequency [Hz]", gt=0.0)
@@ -237,8 +237,15 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
             return value
         raise ConfigError(f"{where}: expected true/false, got {value!r}")
     if tp is float:
-        if isinstance(value, str) and value.strip().lower() in ("inf", ".inf", "+inf"):
-            value = math.inf
+        if isinstance(value, str):  # YAML 1.1 reads 1e5 as a string; accept plain numbers
+            text = value.strip().lower()
+            if text in ("inf", ".inf", "+inf", "+.inf"):
+                value = math.inf
+            else:
+                try:
+                    value = float(text)
+                except ValueError:
+                    pass
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{where}: expected a number, got {value!r}")
         v = float(value)

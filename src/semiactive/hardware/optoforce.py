@@ -238,8 +238,8 @@ def encode_usb_frame(counter: int, status: int, counts: Sequence[int]) -> bytes:
     clipped = [max(-32768, min(32767, int(c))) for c in counts]
     if len(clipped) != 6:
         raise ValueError("need 6 counts")
-    body = DATA_HEADER + struct.pack(">HH", counter & 0xFFFF, status & 0xFFFF) + _COUNTS.pack(
-        *clipped
+    body = (
+        DATA_HEADER + struct.pack(">HH", counter & 0xFFFF, status & 0xFFFF) + _COUNTS.pack(*clipped)
     )
     return body + struct.pack(">H", checksum16(body))
 
@@ -505,16 +505,12 @@ class RdtRecord:
         return ForceSample(t_host, self.wrench, self.valid, self.sequence)
 
 
-def encode_rdt_record(
-    sequence: int, counter: int, status: int, values: Sequence[int]
-) -> bytes:
+def encode_rdt_record(sequence: int, counter: int, status: int, values: Sequence[int]) -> bytes:
     """36-byte record from raw int32 values (clipped to int32)."""
     if len(values) != 6:
         raise ValueError("need 6 values")
     clipped = [max(-(2**31), min(2**31 - 1, int(v))) for v in values]
-    return _RDT_REC.pack(
-        sequence & 0xFFFFFFFF, counter & 0xFFFFFFFF, status & 0xFFFFFFFF, *clipped
-    )
+    return _RDT_REC.pack(sequence & 0xFFFFFFFF, counter & 0xFFFFFFFF, status & 0xFFFFFFFF, *clipped)
 
 
 def _rdt_from_tuple(t: tuple[int, ...]) -> RdtRecord:

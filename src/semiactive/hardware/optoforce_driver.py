@@ -85,8 +85,9 @@ class _ThreadedDriver:
     def _start_thread(self) -> None:
         self._stop.clear()
         self._first.clear()
-        self._thread = threading.Thread(target=self._run_guarded, name=self._thread_name,
-                                        daemon=True)
+        self._thread = threading.Thread(
+            target=self._run_guarded, name=self._thread_name, daemon=True
+        )
         self._thread.start()
 
     def _join_thread(self) -> None:
@@ -167,8 +168,9 @@ class UsbDaqDriver(_ThreadedDriver):
         try:
             ser.reset_input_buffer()
             ser.write(encode_serial_query())
-            ser.write(encode_config_command(speed_to_rate(self._speed), self.filter_code,
-                                            self.zero))
+            ser.write(
+                encode_config_command(speed_to_rate(self._speed), self.filter_code, self.zero)
+            )
             ser.flush()
             self._start_thread()
             if not self._first.wait(self.open_timeout):

@@ -332,8 +332,9 @@ class MockRdtSensor(_MockBase):
         ]
         if not self.stall:
             try:
-                sock.sendto(encode_rdt_record(self.sequence, self.counter, bits, values),
-                            self._target)
+                sock.sendto(
+                    encode_rdt_record(self.sequence, self.counter, bits, values), self._target
+                )
                 self.samples_sent += 1
             except OSError:
                 pass
@@ -445,7 +446,7 @@ class MockUsbDaq(_MockBase):
             i_ser = buf.find(SERIAL_QUERY)
             cands = [i for i in (i_cfg, i_ser) if i >= 0]
             if not cands:
-                keep = 3  # a header may be split across reads
+                keep = len(SERIAL_QUERY) - 1  # a command may be split across reads
                 if len(buf) > keep:
                     self.malformed += 1
                     del buf[: len(buf) - keep]

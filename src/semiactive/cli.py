@@ -1,0 +1,232 @@
+"""Command line: ``semiactive demo|simulate|run|mock|check|plot|report|learn`` (thin).
+
+Exit codes (docs/interfaces.md): 0 success; 1 trial stopped by the supervisor or a fault;
+2 bad usage or invalid configuration (one line on stderr, no traceback); 3 ``check`` found
+the gains unstable.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from . import __version__
+from .config import Config, ConfigError, load
+
+EXIT_OK, EXIT_STOPPED, EXIT_USAGE, EXIT_UNSTABLE = 0, 1, 2, 3
+
+
+class UsageError(Exception):
+    """Bad usage; reported as one line with exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2 (argparse's own behaviour)
+        raise UsageError(f"{self.prog}: {message}")
+
+
+def _load(args) -> Config:
+    return load(args.config, getattr(args, "set", None) or [])
+
+
+def _versions() -> dict:
+    import importlib.metadata as md
+
+    out = {"semiactive": __version__, "python": sys.version.split()[0]}
+    for name in ("numpy", "scipy", "ur_rtde", "pyyaml", "matplotlib", "pyserial"):
+        try:
+            out[name] = md.version(name)
+        except md.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def write_sim_trial(cfg: Config, result, out: Path, plot: bool = True) -> dict:
+    """Write trial.csv, trial.json, summary.json (and trial.png) for a simulation."""
+    from .metrics import percentiles, trial_metrics
+    from .recorder import CsvRecorder, write_json
+
+    out.mkdir(parents=True, exist_ok=True)
+    with CsvRecorder(out / "trial.csv") as rec:
+        for row in result.rows:
+            rec.write(row)
+    cols = result.columns()
+    summary = {"mode": "simulate", "stop_reason": result.stop_reason or "completed"}
+    summary.update(trial_metrics(cols, cfg.controller.force_setpoint))
+    p50, p99 = percentiles([n / 1000.0 for n in result.step_ns])
+    summary["loop"] = {"rate_hz": cfg.trial.rate_hz, "period_ms_p50": None,
+                       "period_ms_p99": None, "overruns": 0, "step_us_p50": p50,
+                       "step_us_p99": p99}
+    write_json(out / "summary.json", summary)
+    write_json(out / "trial.json", {"config": cfg.to_dict(), "config_name": cfg.name,
+                                    "versions": _versions(), "truth": result.truth})
+    if plot:
+        from .plots import plot_trial
+
+        plot_trial(cols, cfg.controller.force_setpoint, out / "trial.png",
+                   title=f"{cfg.name}: simulate ({cfg.simulation.plant} plant)")
+    return summary
+
+
+def cmd_simulate(args) -> int:
+    from .sim import simulate
+
+    cfg = _load(args)
+    result = simulate(cfg)
+    out = Path(args.out or f"trials/sim-{cfg.name}")
+    summary = write_sim_trial(cfg, result, out, plot=not args.no_plot)
+    print(json.dumps(summary, indent=2))
+    print(f"trial folder: {out}", file=sys.stderr)
+    return EXIT_OK if summary["stop_reason"] == "completed" else EXIT_STOPPED
+
+
+def cmd_check(args) -> int:
+    from .stability import analyse, format_analysis
+
+    cfg = _load(args)
+    analysis = analyse(cfg)
+    print(f"{args.config}: configuration valid")
+    print(format_analysis(analysis, cfg))
+    return EXIT_OK if analysis.stable else EXIT_UNSTABLE
+
+
+def cmd_plot(args) -> int:
+    from .plots import plot_trial
+    from .recorder import read_csv
+
+    d = Path(args.dir)
+    if not (d / "trial.csv").is_file():
+        raise UsageError(f"{d}: no trial.csv in this folder")
+    cols = read_csv(d / "trial.csv")
+    fd = float(cols["F_d"][0]) if cols["F_d"].size else 0.0
+    plot_trial(cols, fd, d / "trial.png", title=str(d))
+    print(d / "trial.png")
+    return EXIT_OK
+
+
+def cmd_report(args) -> int:
+    rows = []
+    keys = ["stop_reason", "contact_time_s", "peak_force_N", "overshoot_pct", "settling_time_s",
+            "contact_losses", "final_force_N", "k_e_estimate", "b_e_estimate", "samples"]
+    for d in args.dirs:
+        p = Path(d) / "summary.json"
+        if not p.is_file():
+            raise UsageError(f"{d}: no summary.json in this folder")
+        try:
+            rows.append((d, json.loads(p.read_text())))
+        except json.JSONDecodeError:
+            raise UsageError(f"{p}: not valid JSON") from None
+
+    def fmt(v):
+        return "-" if v is None else (f"{v:.4g}" if isinstance(v, float) else str(v))
+
+    lines = ["| metric | " + " | ".join(d for d, _ in rows) + " |",
+             "|---|" + "---|" * len(rows)]
+    for k in keys:
+        lines.append(f"| {k} | " + " | ".join(fmt(s.get(k)) for _, s in rows) + " |")
+    text = "\n".join(lines)
+    print(text)
+    return EXIT_OK
+
+
+def cmd_learn(args) -> int:
+    from .learn import learn_offline
+
+    p = Path(args.csv)
+    if not p.is_file():
+        raise UsageError(f"{p}: file not found")
+    print(learn_offline(p))
+    return EXIT_OK
+
+
+def cmd_mock(args) -> int:
+    from .mock.controller import run_mock
+
+    cfg = _load(args)
+    return run_mock(cfg, args.host, args.fault or [], args.events)
+
+
+def cmd_run(args) -> int:
+    from .runner import run_trial
+
+    cfg = _load(args)
+    code, _ = run_trial(cfg, args.robot, Path(args.out) if args.out else None,
+                        confirm=not args.yes)
+    return code
+
+
+def cmd_demo(args) -> int:
+    from .runner import demo
+
+    return demo(Path(args.out) if args.out else None)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="semiactive", description=__doc__.splitlines()[0])
+    p.add_argument("--version", action="version", version=f"semiactive {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    def with_config(sp):
+        sp.add_argument("config", help="YAML configuration (config/*.yaml)")
+        sp.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                        help="override one config value (YAML value); repeatable")
+
+    sp = sub.add_parser("demo", help="balloon trial against the in-process mock UR10 via ur_rtde")
+    sp.add_argument("--out", help="trial folder")
+    sp.set_defaults(func=cmd_demo)
+
+    sp = sub.add_parser("simulate", help="closed-loop simulation, no sockets")
+    with_config(sp)
+    sp.add_argument("--out", help="trial folder (default trials/sim-NAME)")
+    sp.add_argument("--no-plot", action="store_true", help="skip trial.png")
+    sp.set_defaults(func=cmd_simulate)
+
+    sp = sub.add_parser("run", help="a trial on a robot (real or mock) over RTDE")
+    with_config(sp)
+    sp.add_argument("--robot", required=True, help="robot (controller) address")
+    sp.add_argument("--out", help="trial folder")
+    sp.add_argument("--yes", action="store_true", help="do not ask for confirmation")
+    sp.set_defaults(func=cmd_run)
+
+    sp = sub.add_parser("mock", help="serve the mock UR controller and sensor until SIGINT")
+    with_config(sp)
+    sp.add_argument("--host", default="127.0.0.1", help="loopback address to serve on")
+    sp.add_argument("--fault", action="append", metavar="KIND@T",
+                    help="inject a fault T s after the first speedL; repeatable")
+    sp.add_argument("--events", help="write one JSON line per event to this file")
+    sp.set_defaults(func=cmd_mock)
+
+    sp = sub.add_parser("check", help="validate the config and analyse stability of the gains")
+    with_config(sp)
+    sp.set_defaults(func=cmd_check)
+
+    sp = sub.add_parser("plot", help="figures of a trial folder")
+    sp.add_argument("dir")
+    sp.set_defaults(func=cmd_plot)
+
+    sp = sub.add_parser("report", help="side-by-side metrics of trial folders")
+    sp.add_argument("dirs", nargs="+")
+    sp.set_defaults(func=cmd_report)
+
+    sp = sub.add_parser("learn", help="offline impedance estimate from a trial.csv")
+    sp.add_argument("csv")
+    sp.set_defaults(func=cmd_learn)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        return args.func(args)
+    except (ConfigError, UsageError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return EXIT_STOPPED
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
