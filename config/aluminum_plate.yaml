@@ -27,6 +27,9 @@ safety:
 robot:
   axis: [0.0, 0.0, -1.0]
   profile: cb3
+  acceleration: 4.0    # speedL acceleration [m/s^2]: the published gains ask for ~3 m/s^2 in the
+                       # contact transient; at 1.5 the robot's acceleration limit turns the
+                       # lightly damped set point into a +/-4 N limit cycle (simulation)
   start_distance: 0.03
 sensor:
   kind: udp

@@ -212,8 +212,9 @@ def test_every_lbfgs_step_satisfies_wolfe(fun, x0, delta1, delta2):
         assert_wolfe(res, x, f, g, d, delta1, delta2, fun)
         steps.append(res.alpha)
 
-    out = lbfgs_minimize(fun, x0, delta1, delta2, epsilon=1e-12, memory=5,
-                         max_iterations=200, on_step=check)
+    out = lbfgs_minimize(
+        fun, x0, delta1, delta2, epsilon=1e-12, memory=5, max_iterations=200, on_step=check
+    )
     assert len(steps) == out.iterations > 0
     if fun is rosenbrock:
         assert out.converged or out.f < 1e-14
@@ -266,8 +267,11 @@ def test_two_loop_matches_dense_bfgs_update(n, seed):
     g = rng.normal(size=n)
     for h0 in (0.7, None):
         valid = [(np.array(s), np.array(y)) for s, y in pairs if np.dot(s, y) > 0]
-        gamma = h0 if h0 is not None else float(valid[-1][0] @ valid[-1][1]
-                                                 / (valid[-1][1] @ valid[-1][1]))
+        gamma = (
+            h0
+            if h0 is not None
+            else float(valid[-1][0] @ valid[-1][1] / (valid[-1][1] @ valid[-1][1]))
+        )
         h = gamma * np.eye(n)
         for s, y in valid:
             h = dense_bfgs_inverse(h, s, y)
@@ -285,9 +289,11 @@ def test_two_loop_without_pairs_is_scaled_steepest_descent():
 
 @pytest.mark.parametrize(
     "make",
-    [lambda: LbfgsEstimator((50.0, 0.0), epsilon=1e-7, offset=True),
-     lambda: RlsEstimator((50.0, 0.0), offset=True),
-     lambda: BatchLeastSquares(offset=True)],
+    [
+        lambda: LbfgsEstimator((50.0, 0.0), epsilon=1e-7, offset=True),
+        lambda: RlsEstimator((50.0, 0.0), offset=True),
+        lambda: BatchLeastSquares(offset=True),
+    ],
     ids=["lbfgs", "rls", "batch"],
 )
 def test_offset_recovers_surface_position(make):
@@ -309,8 +315,10 @@ def transient_then_steady(sigma, steady_s=5.0, fs=100.0, xdot_noise=0.0, seed=0)
     tr = impact(**BALLOON, fs=fs, phase=0.5, push=5.0, duration=1.0)
     tr = [(x, v, f + rng.gauss(0.0, sigma)) for x, v, f in tr]
     xs = 5.0 / BALLOON["k"]
-    steady = [(xs, rng.gauss(0.0, xdot_noise), BALLOON["k"] * xs + rng.gauss(0.0, sigma))
-              for _ in range(int(steady_s * fs))]
+    steady = [
+        (xs, rng.gauss(0.0, xdot_noise), BALLOON["k"] * xs + rng.gauss(0.0, sigma))
+        for _ in range(int(steady_s * fs))
+    ]
     return tr, steady
 
 
@@ -334,9 +342,10 @@ def test_steady_contact_does_not_move_b(name, make, xdot_noise):
 
 @pytest.mark.parametrize(
     "make",
-    [lambda: RlsEstimator((1000.0, 0.0), forgetting=0.98, gate_xdot=0.0),
-     lambda: LbfgsEstimator((1000.0, 0.0), window=20, gate_xdot=0.0,
-                                    gate_fraction=0.0)],
+    [
+        lambda: RlsEstimator((1000.0, 0.0), forgetting=0.98, gate_xdot=0.0),
+        lambda: LbfgsEstimator((1000.0, 0.0), window=20, gate_xdot=0.0, gate_fraction=0.0),
+    ],
     ids=["rls", "lbfgs_window20"],
 )
 def test_without_gating_b_drifts(make):
@@ -351,21 +360,26 @@ def test_without_gating_b_drifts(make):
 def test_rls_learns_b_during_the_transient():
     data = impact(**STIFF, fs=1000.0, phase=0.5)
     rng = random.Random(1)
-    e = feed(RlsEstimator((1000.0, 0.0), forgetting=0.98),
-             [(x, v, f + rng.gauss(0, 0.05)) for x, v, f in data])
+    e = feed(
+        RlsEstimator((1000.0, 0.0), forgetting=0.98),
+        [(x, v, f + rng.gauss(0, 0.05)) for x, v, f in data],
+    )
     assert e.b == pytest.approx(STIFF["b"], rel=0.02)
 
 
 def test_window_matches_batch_least_squares_on_last_samples():
     rng = random.Random(4)
-    data = [(x, v, f + rng.gauss(0.0, 0.05))
-            for x, v, f in impact(**STIFF, fs=1000.0, phase=0.2, push=10.0, duration=0.3)]
-    est = LbfgsEstimator((1000.0, 0.0), epsilon=1e-9, window=17, gate_xdot=0.0, gate_fraction=0.0,
-                         max_iterations=50)
+    data = [
+        (x, v, f + rng.gauss(0.0, 0.05))
+        for x, v, f in impact(**STIFF, fs=1000.0, phase=0.2, push=10.0, duration=0.3)
+    ]
+    est = LbfgsEstimator(
+        (1000.0, 0.0), epsilon=1e-9, window=17, gate_xdot=0.0, gate_fraction=0.0, max_iterations=50
+    )
     for i, s in enumerate(data):
         e = est.update(*s)
         if i >= 17 and i % 7 == 0:
-            ref = feed(BatchLeastSquares(), data[i - 16: i + 1])
+            ref = feed(BatchLeastSquares(), data[i - 16 : i + 1])
             assert e.k == pytest.approx(ref.k, rel=1e-6)
             assert e.b == pytest.approx(ref.b, rel=1e-5, abs=1e-6)
 
@@ -400,9 +414,17 @@ def test_fixed_estimator():
 
 
 def make_all():
-    return [LbfgsEstimator(), LbfgsEstimator(window=3), LbfgsEstimator(window=1),
-            LbfgsEstimator(offset=True), RlsEstimator(), RlsEstimator(offset=True),
-            BatchLeastSquares(), BatchLeastSquares(offset=True), FixedEstimator(500.0)]
+    return [
+        LbfgsEstimator(),
+        LbfgsEstimator(window=3),
+        LbfgsEstimator(window=1),
+        LbfgsEstimator(offset=True),
+        RlsEstimator(),
+        RlsEstimator(offset=True),
+        BatchLeastSquares(),
+        BatchLeastSquares(offset=True),
+        FixedEstimator(500.0),
+    ]
 
 
 def test_nan_and_inf_samples_are_rejected():
@@ -410,8 +432,14 @@ def test_nan_and_inf_samples_are_rejected():
     for est in make_all():
         feed(est, data[:10])
         before = est.estimate
-        for bad in [(math.nan, 0.1, 1.0), (1e-3, math.inf, 1.0), (1e-3, 0.1, -math.inf),
-                    (1e-3, 0.1, math.nan), (2.0, 0.0, 1.0), (1e-3, 0.0, 1e9)]:
+        for bad in [
+            (math.nan, 0.1, 1.0),
+            (1e-3, math.inf, 1.0),
+            (1e-3, 0.1, -math.inf),
+            (1e-3, 0.1, math.nan),
+            (2.0, 0.0, 1.0),
+            (1e-3, 0.0, 1e9),
+        ]:
             assert est.update(*bad) == before
         e = feed(est, data[10:])
         assert e.samples == 20
@@ -419,21 +447,20 @@ def test_nan_and_inf_samples_are_rejected():
 
 
 garbage = st.tuples(
-    st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.just(0.0),
-              st.floats(-1e-2, 1e-2)),
-    st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.just(0.0),
-              st.floats(-1.0, 1.0)),
-    st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-1e6, 1e6),
-              st.just(1e300)),
+    st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.just(0.0), st.floats(-1e-2, 1e-2)),
+    st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.just(0.0), st.floats(-1.0, 1.0)),
+    st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-1e6, 1e6), st.just(1e300)),
 )
 
 
 @settings(max_examples=150, deadline=None)
-@given(samples=st.lists(garbage, max_size=25),
-       fd=st.floats(allow_nan=True, allow_infinity=True),
-       k_prior=st.floats(allow_nan=True, allow_infinity=True),
-       k_min=st.floats(allow_nan=True, allow_infinity=True),
-       k_max=st.floats(allow_nan=True, allow_infinity=True))
+@given(
+    samples=st.lists(garbage, max_size=25),
+    fd=st.floats(allow_nan=True, allow_infinity=True),
+    k_prior=st.floats(allow_nan=True, allow_infinity=True),
+    k_min=st.floats(allow_nan=True, allow_infinity=True),
+    k_max=st.floats(allow_nan=True, allow_infinity=True),
+)
 def test_garbage_never_raises_and_x_fd_is_safe(samples, fd, k_prior, k_min, k_max):
     for est in make_all():
         for s in samples:

@@ -31,9 +31,9 @@ paper-literal single-sample cost is never trusted.
 Which velocity: feed the robot's reported TCP speed, time-aligned to the force sample
 (``TimeAligner``). A skew tau between force and position makes the data look like
 F(t - tau) ~ k x + (b - k tau) xdot: delay and damping are indistinguishable (0.1 ms on
-a 10 kN/m wall is -1 N s/m). A backward difference of a 100 Hz position is a delayed,
-smoothed velocity (-30 to -40 % on b); a central difference is time-aligned only if
-paired with the force sample at the centre time.
+a 10 kN/m wall is -1 N s/m). A backward difference (x_i - x_(i-1)) / Ts is the velocity
+Ts/2 earlier, a skew of Ts/2 (5 ms at 100 Hz); a central difference is time-aligned only
+if paired with the force sample at its centre time, and smooths over 2 Ts.
 
 Hunt-Crossley walls (F = k x^n + lambda x^n xdot): a Kelvin-Voigt fit returns the
 least-squares line through the samples in its cost window. In steady contact at the set
@@ -299,9 +299,7 @@ def lbfgs_direction(
     return [-ri for ri in r]
 
 
-def _lbfgs_direction2(
-    grad: Vec, pairs: Sequence[tuple[Vec, Vec]], h0: float | None
-) -> list[float]:
+def _lbfgs_direction2(grad: Vec, pairs: Sequence[tuple[Vec, Vec]], h0: float | None) -> list[float]:
     """``lbfgs_direction`` unrolled for two variables (same arithmetic, fewer calls)."""
     q0, q1 = grad
     used = []
@@ -358,8 +356,10 @@ def lbfgs_minimize(
     alpha0: float = 1.0,
     f0: float | None = None,
     g0: Vec | None = None,
-    on_step: Callable[[LineSearchResult, tuple[float, ...], float, tuple[float, ...],
-                       list[float]], None] | None = None,
+    on_step: Callable[
+        [LineSearchResult, tuple[float, ...], float, tuple[float, ...], list[float]], None
+    ]
+    | None = None,
 ) -> LbfgsResult:
     """Algorithm 1: L-BFGS with a strong-Wolfe line search, until ||grad||_2 < epsilon.
 
@@ -501,8 +501,11 @@ class _Sums:
 
     def matrix(self) -> list[list[float]]:
         if self.offset:
-            return [[self.xx, self.xv, self.x], [self.xv, self.vv, self.v],
-                    [self.x, self.v, float(self.n)]]
+            return [
+                [self.xx, self.xv, self.x],
+                [self.xv, self.vv, self.v],
+                [self.x, self.v, float(self.n)],
+            ]
         return [[self.xx, self.xv], [self.xv, self.vv]]
 
     def vector(self) -> list[float]:
@@ -585,17 +588,19 @@ class LbfgsEstimator:
 
     epsilon [N] is compared against ||grad_u J||_2, the gradient in these scaled
     variables: component j is 2 sum(phi_j r_i) / sqrt(sum phi_j^2) with residuals r_i, a
-    force (|component| <= 2 sqrt(J)). At termination the remaining optimisation error is
-    about epsilon / (2 lambda_min(C)) in scaled units, i.e. what a force noise of
-    ~epsilon/2 N would cause on one sample: choose epsilon well below the force noise
-    (the paper's 1e-3 for its simulation; its 0.1 for the balloon and 1 for the plate are
-    comparable to or above sensor noise and leave a dead zone).
+    force (|component| <= 2 sqrt(J)). At termination the optimisation error is at most
+    epsilon / (2 lambda_min(C)) in scaled units, while the statistical error of the fit is
+    ~sigma_F sqrt([C^-1]_jj) in the same units: epsilon << 2 sigma_F makes the
+    optimisation error negligible against the noise, whatever the sample count. The
+    paper's 1e-3 (simulation) is; its 0.1 (balloon) and 1 (plate) leave an optimisation
+    error comparable to or larger than a 0.05 N sensor's statistical error.
 
     Memory: with ``keep_memory`` the curvature pairs survive between samples; the y of a
     stored step s is re-evaluated on the current cost (y = grad J(z + s) - grad J(z) =
     2 A s, O(1) from the sums), as the overlap pairs of multi-batch L-BFGS (Berahas &
     Takac 2020), so that one iteration usually suffices per sample. Pairs with
-    y.s <= 0 are skipped. The line search is strong Wolfe (``wolfe_line_search``) with
+    y.s <= 0 are skipped (refreshed pairs also when y.s <= 1e-12 |s| |y|, zero to
+    rounding). The line search is strong Wolfe (``wolfe_line_search``) with
     delta1 (sufficient decrease, eq. 30) and delta2 (curvature, eq. 31).
 
     Excitation gating (window = all samples since reset when ``window=0``): b is
@@ -724,8 +729,7 @@ class LbfgsEstimator:
                 mean = s.x / n
                 if s.xx / n - mean * mean >= self.gate_x * self.gate_x and self._informed(0):
                     free.append(0)
-        if (s.vv > _MIN_INFO and s.vv >= n * self.gate_xdot * self.gate_xdot
-                and self._informed(1)):
+        if s.vv > _MIN_INFO and s.vv >= n * self.gate_xdot * self.gate_xdot and self._informed(1):
             free.append(1)
         if self.offset:
             free.append(2)
@@ -761,8 +765,9 @@ class LbfgsEstimator:
             for m in range(p):
                 acc += row[m] * z[m]
             q.append(acc * dsc[i])
-        qm = [[a[fi][fj] * dsc[i] * dsc[k] for k, fj in enumerate(free)]
-              for i, fi in enumerate(free)]
+        qm = [
+            [a[fi][fj] * dsc[i] * dsc[k] for k, fj in enumerate(free)] for i, fi in enumerate(free)
+        ]
         g0 = tuple([2.0 * v for v in q])
         eps = self.epsilon
         if _dot(g0, g0) < eps * eps:
@@ -783,13 +788,18 @@ class LbfgsEstimator:
                 u0, u1 = u
                 h0 = c00 * u0 + c01 * u1
                 h1 = c01 * u0 + c11 * u1
-                return (u0 * (2.0 * q0 + h0) + u1 * (2.0 * q1 + h1),
-                        (2.0 * (q0 + h0), 2.0 * (q1 + h1)))
+                return (
+                    u0 * (2.0 * q0 + h0) + u1 * (2.0 * q1 + h1),
+                    (2.0 * (q0 + h0), 2.0 * (q1 + h1)),
+                )
         else:
+
             def fun(u: Sequence[float]) -> tuple[float, tuple[float, ...]]:
                 h = [_dot(row, u) for row in qm]
-                return (sum(u[i] * (2.0 * q[i] + h[i]) for i in range(nf)),
-                        tuple([2.0 * (q[i] + h[i]) for i in range(nf)]))
+                return (
+                    sum(u[i] * (2.0 * q[i] + h[i]) for i in range(nf)),
+                    tuple([2.0 * (q[i] + h[i]) for i in range(nf)]),
+                )
 
         pairs = []
         if self.keep_memory and nf == 2:
@@ -809,8 +819,18 @@ class LbfgsEstimator:
                 if _dot(su, y) > 1e-12 * math.sqrt(_dot(su, su) * _dot(y, y)):
                     pairs.append((su, y))
         res = lbfgs_minimize(
-            fun, (0.0,) * nf, self.delta1, self.delta2, eps, self.memory,
-            self.max_iterations, pairs, 0.5, self.step0, 0.0, g0,
+            fun,
+            (0.0,) * nf,
+            self.delta1,
+            self.delta2,
+            eps,
+            self.memory,
+            self.max_iterations,
+            pairs,
+            0.5,
+            self.step0,
+            0.0,
+            g0,
         )
         self.iterations = res.iterations
         znew = list(z)
@@ -931,8 +951,10 @@ class RlsEstimator:
             for j in range(i):
                 v = 0.5 * (p_new[i][j] + p_new[j][i])
                 p_new[i][j] = p_new[j][i] = v
-        if not (all(math.isfinite(v) for v in th_new)
-                and all(p_new[i][i] > 0.0 and math.isfinite(p_new[i][i]) for i in range(p))):
+        if not (
+            all(math.isfinite(v) for v in th_new)
+            and all(p_new[i][i] > 0.0 and math.isfinite(p_new[i][i]) for i in range(p))
+        ):
             return self._est
         self._th, self._p = th_new, p_new
         self._samples += 1
@@ -941,8 +963,9 @@ class RlsEstimator:
             self._s2 += (e * e * lam / den - self._s2) / min(self._ns2, 100)
         if not self._trusted and self._samples >= self.trust_samples and self._ns2 > 0:
             s2 = max(self._s2, self.noise_floor**2)
-            self._trusted = _ratio_ok(th_new[0] * sc[0], s2 * p_new[0][0] * sc[0] ** 2,
-                                      self.trust_rel)
+            self._trusted = _ratio_ok(
+                th_new[0] * sc[0], s2 * p_new[0][0] * sc[0] ** 2, self.trust_rel
+            )
         self._est = self._make()
         return self._est
 
@@ -1022,8 +1045,12 @@ class FixedEstimator:
 # --------------------------------------------------------------------------------------
 
 
-def _finite_pos(v: float) -> bool:
-    return isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0
+def _finite_pos(v: object) -> bool:
+    try:
+        f = float(v)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return False
+    return math.isfinite(f) and f > 0.0
 
 
 def safe_x_fd(
@@ -1051,7 +1078,8 @@ def safe_x_fd(
         hi = float(k_max) if _finite_pos(k_max) else None
         if lo is not None and hi is not None and lo > hi:
             lo = hi
-        k = estimate.k if estimate.trusted else math.nan
+        trusted = getattr(estimate, "trusted", False) is True
+        k = getattr(estimate, "k", math.nan) if trusted else math.nan
         if not _finite_pos(k):
             k = k_prior
         if not _finite_pos(k):
@@ -1140,5 +1168,7 @@ class TimeAligner:
             else:
                 hi = mid
         w = (t_force - ts[lo]) / (ts[hi] - ts[lo])
-        return (self._x[lo] + w * (self._x[hi] - self._x[lo]),
-                self._v[lo] + w * (self._v[hi] - self._v[lo]))
+        return (
+            self._x[lo] + w * (self._x[hi] - self._x[lo]),
+            self._v[lo] + w * (self._v[hi] - self._v[lo]),
+        )

@@ -146,7 +146,14 @@ class ContactPipeline:
     def __init__(self, cfg, estimator, start_time: float = 0.0) -> None:
         self.cfg = cfg
         self.period = 1.0 / cfg.trial.rate_hz
-        self.gains = Gains.from_config(cfg.controller)
+        c = cfg.controller
+        # Guard on eq. (7): the admittance velocity update v += T/M (... - (b_f + b_v) v) is
+        # monotone only while T (b_f + b_v) / M < 1 (and diverges beyond 2). A wrong x_fd
+        # (an estimate not yet trusted) or a large lambda would otherwise make b_v break the
+        # loop, so b_v is capped at M/T - b_f as well as at bv_max.
+        self.bv_cap = max(0.0, c.mass * cfg.trial.rate_hz - c.bf)
+        self.gains = Gains(c.mass, c.kp1, c.kd, c.kp2, c.bf, c.lam, min(c.bv_max, self.bv_cap),
+                           c.force_setpoint)
         self.controller = HybridController(self.gains)
         self.supervisor = Supervisor(Limits.from_config(cfg))
         self.estimator = estimator

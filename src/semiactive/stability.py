@@ -271,7 +271,8 @@ def analyse(cfg, k_e: float | None = None) -> Analysis:
                       loop_delay_cycles(cfg), c.velocity_source,
                       cfg.environment.damping if cfg.environment.model == "kelvin-voigt"
                       else 0.0)
-    bv_imp = min(c.lam * x_fd, c.bv_max)
+    # the pipeline caps b_v at M/T - b_f as well as bv_max (pipeline.ContactPipeline)
+    bv_imp = min(c.lam * x_fd, c.bv_max, max(0.0, c.mass * cfg.trial.rate_hz - c.bf))
     needed = model.min_damping(k, bv_imp) if c.lam > 0 else (
         0.0 if model.radius(k, 0.0) < 1.0 else None)
     ripple = None if needed is None else (0.0 if needed == 0.0 else k * needed / c.lam)

@@ -19,7 +19,12 @@ mock started (:attr:`MockUR.t0`), advancing by exactly one period per tick.
 
 from __future__ import annotations
 
+import copy
 import json
+import os
+import queue
+import subprocess
+import sys
 import math
 import re
 import select
@@ -191,7 +196,7 @@ class _MoveL:
         return False
 
 
-class MockUR:
+class MockServer:
     """The mock controller. Context manager; :meth:`start` binds and spawns, :meth:`stop`
     joins every thread and closes every socket.
 
@@ -204,7 +209,8 @@ class MockUR:
 
     def __init__(self, cfg: Config, host: str = "127.0.0.1", faults: Iterable[str] = (),
                  events_path: str | None = None, sensor: str = "udp",
-                 *, in_use_check: bool = True) -> None:
+                 *, in_use_check: bool = True,
+                 on_event: Callable[[dict], None] | None = None) -> None:
         if sensor not in ("udp", "usb", "none"):
             raise ValueError(f"sensor must be udp, usb or none, got {sensor!r}")
         self.cfg = cfg
@@ -219,6 +225,7 @@ class MockUR:
         self.in_use_check = in_use_check
         self.lock = threading.RLock()
         self.events: list[dict] = []
+        self.on_event = on_event
         self._ev_lock = threading.Lock()
         self._ev_file: Any = None
 
@@ -282,7 +289,7 @@ class MockUR:
         self._requests: list[Callable[[], None]] = []
 
     # ------------------------------------------------------------------ lifecycle
-    def __enter__(self) -> MockUR:
+    def __enter__(self) -> MockServer:
         self.start()
         return self
 
@@ -399,13 +406,15 @@ class MockUR:
         self._wake()
 
     # ------------------------------------------------------------------ events
-    def _event(self, name: str, **fields: Any) -> dict:
-        rec = {"t": time.monotonic(), "event": name, **fields}
+    def _event(self, event: str, /, **fields: Any) -> dict:
+        rec = {"t": time.monotonic(), "event": event, **fields}
         with self._ev_lock:
             self.events.append(rec)
             if self._ev_file is not None:
                 self._ev_file.write(json.dumps(rec) + "\n")
                 self._ev_file.flush()
+        if self.on_event is not None:
+            self.on_event(rec)
         return rec
 
     def events_named(self, name: str) -> list[dict]:
@@ -471,6 +480,41 @@ class MockUR:
     def drop_rtde(self) -> None:
         """Close every RTDE connection and stop accepting new ones."""
         self._call_in_loop(self._drop_rtde)
+
+    def set_sensor(self, stall: bool | None = None, overload: bool | None = None) -> None:
+        """Set the mock sensor's fault flags (no-op without a sensor)."""
+        if self.sensor is None:
+            return
+        if stall is not None:
+            self.sensor.stall = bool(stall)
+        if overload is not None:
+            self.sensor.overload = bool(overload)
+
+    def status(self) -> dict:
+        """A plain-data summary of the controller state."""
+        with self.lock:
+            return {
+                "runtime_state": self.runtime_state, "program_running": self.program_running,
+                "protective_stopped": self.protective_stopped,
+                "speedl_count": self.speedl_count, "malformed": self.malformed,
+                "tick_count": self.tick_count, "watchdog_hz": self.watchdog_hz,
+                "spike": self.spike, "int_offset": self.off_int,
+                "float_offset": self.off_float, "rtde_dropped": self._rtde_dropped,
+                "out_int": list(self.out_int), "in_int": list(self.in_int),
+                "sensor_stall": bool(getattr(self.sensor, "stall", False)),
+                "sensor_overload": bool(getattr(self.sensor, "overload", False)),
+                "connections": [(c.kind, c.peer) for c in list(self._conns.values())],
+            }
+
+    def value(self, name: str) -> tuple:
+        """The current value of RTDE output ``name`` as a tuple of scalars."""
+        with self.lock:
+            self._update_values()
+            return self._values[name]
+
+    def truth_copy(self) -> WorkCell:
+        with self.lock:
+            return copy.deepcopy(self.truth)
 
     # ------------------------------------------------------------------ sensor source
     def _measured_wrench_base(self) -> np.ndarray:
@@ -1050,8 +1094,9 @@ class MockUR:
                     c.program_bytes = len(line)
                 elif line.strip():
                     c.malformed += 1
-                    self._event("script_line", peer=c.peer,
-                                text=line.strip()[:80].decode("latin-1"))
+                    if c.malformed <= 10:
+                        self._event("script_line", peer=c.peer,
+                                    text=line.strip()[:80].decode("latin-1"))
                 continue
             c.program.append(line)
             c.program_bytes += len(line)
@@ -1236,7 +1281,8 @@ def run_mock(cfg: Config, host: str = "127.0.0.1", faults: Iterable[str] = (),
     if sensor is None:
         sensor = cfg.sensor.kind if cfg.sensor.kind in ("udp", "usb") else "udp"
     try:
-        mock = MockUR(cfg, host=host, faults=faults, events_path=events_path, sensor=sensor)
+        mock = MockServer(cfg, host=host, faults=faults, events_path=events_path,
+                          sensor=sensor)
         mock.start()
     except (OSError, ValueError) as e:
         print(f"mock: cannot start on {host}: {e}", flush=True)

@@ -1,0 +1,58 @@
+"""The command line: outputs of simulate/check/plot/report/learn and bad input."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from semiactive.cli import main
+from semiactive.recorder import COLUMNS, read_csv
+
+SUMMARY_KEYS = {"mode", "stop_reason", "contact_time_s", "peak_force_N", "overshoot_pct",
+                "settling_time_s", "contact_losses", "final_force_N", "k_e_estimate",
+                "b_e_estimate", "samples", "loop"}
+
+
+def test_simulate_writes_the_trial_folder(tmp_path, capsys):
+    out = tmp_path / "t"
+    assert main(["simulate", "config/balloon.yaml", "--out", str(out),
+                 "--set", "trial.duration=2"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert SUMMARY_KEYS <= set(summary) and summary["mode"] == "simulate"
+    assert summary["loop"]["period_ms_p50"] is None and summary["loop"]["step_us_p50"] > 0
+    cols = read_csv(out / "trial.csv")
+    assert list(cols) == list(COLUMNS) and cols["timestamp"].size == summary["samples"]
+    assert set(cols["phase"]) >= {1.0, 2.0, 3.0}
+    assert (out / "trial.png").stat().st_size > 10_000
+    assert json.loads((out / "trial.json").read_text())["config"]["controller"]["lambda"] == 20000
+    assert main(["report", str(out), str(out)]) == 0
+    assert "final_force_N" in capsys.readouterr().out
+    assert main(["learn", str(out / "trial.csv")]) == 0
+    assert "batch least squares" in capsys.readouterr().out
+
+
+def test_check_exit_codes(capsys):
+    assert main(["check", "config/balloon.yaml"]) == 0
+    assert "STABLE" in capsys.readouterr().out
+    assert main(["check", "config/aluminum_plate.yaml", "--set", "controller.lambda=0",
+                 "--set", "controller.bf=1800", "--set", "environment.stiffness=1e5"]) == 3
+
+
+@pytest.mark.parametrize("argv", [
+    ["simulate", "missing.yaml"],
+    ["simulate", "config/balloon.yaml", "--set", "controller.mass=0"],
+    ["simulate", "config/balloon.yaml", "--set", "nodot"],
+    ["simulate", "config/balloon.yaml", "--set", "controller.typo=1"],
+    ["check", "config/balloon.yaml", "--set", "trial.rate_hz=-1"],
+    ["plot", "/nonexistent"],
+    ["learn", "/nonexistent.csv"],
+    ["frobnicate"],
+    [],
+])
+def test_bad_input_is_one_line_and_exit_2(argv):
+    proc = subprocess.run([sys.executable, "-m", "semiactive.cli", *argv], capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr

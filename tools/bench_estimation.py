@@ -1,0 +1,358 @@
+"""Monte Carlo benchmark of the impedance estimators; writes docs/estimation-benchmark.md.
+
+A self-contained 1-DOF impact simulation (M xdd = F_c - F_e, Kelvin-Voigt wall, a
+critically damped force controller, RK4 at 10 us) is sampled at 100 Hz and 1 kHz with a
+random sampling phase per run; force noise 0.05 and 0.5 N; regressors exact or realistic
+(position noise 1e-5 m, velocity by a time-aligned central difference). For each estimator:
+time after contact until k (b) stays within 1 % and 5 % (median over runs), CPU time per
+update (p50, p99), beside the Cramer-Rao time (first sample at which 1.96 sqrt(CRLB) <=
+1 % of the true value, from the realised exact regressors).
+
+Usage: .venv/bin/python tools/bench_estimation.py [--runs 30] [--seed 1] [--out PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import platform
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from semiactive.estimation import (
+    BatchLeastSquares,
+    LbfgsEstimator,
+    RlsEstimator,
+)
+
+H = 1e-5  # integration step [s]
+PRE = 0.05  # simulated approach before contact [s]
+T_END = 2.0  # simulated time after contact [s]
+KP = 1.0  # force-controller proportional gain (closed-loop stiffness (1 + KP) k)
+SIGMA_X = 1e-5  # position noise of the realistic regressors [m]
+NEVER = math.inf
+
+
+@dataclass(frozen=True)
+class Wall:
+    name: str
+    mass: float  # M [kg]
+    k: float  # [N/m]
+    b: float  # [N s/m]
+    v0: float  # impact speed [m/s]
+    f_d: float  # force set point [N]
+    z0: tuple[float, float]  # estimator initial [k, b]
+
+
+WALLS = (
+    Wall("paper_sim", 1.0, 1e4, 20.0, 2.0, 10.0, (1000.0, 0.0)),
+    Wall("balloon", 1.0, 500.0, 5.0, 0.03, 5.0, (50.0, 0.0)),
+)
+
+
+@dataclass
+class Trajectory:
+    x: list[float]
+    v: list[float]
+    b_c: float
+
+
+def simulate(w: Wall) -> Trajectory:
+    """Fine RK4 integration from PRE s before contact (at t = 0, x = 0) to T_END."""
+    b_c = 2.0 * math.sqrt(w.mass * (1.0 + KP) * w.k) - (1.0 + KP) * w.b  # critical damping
+
+    def acc(t: float, x: float, v: float) -> float:
+        fe = max(0.0, w.k * x + w.b * v) if x > 0.0 else 0.0
+        fc = w.f_d + KP * (w.f_d - fe) - b_c * v if t >= 0.0 else 0.0
+        return (fc - fe) / w.mass
+
+    n_pre = round(PRE / H)
+    n = n_pre + round(T_END / H) + 2
+    xs, vs = [0.0] * n, [0.0] * n
+    x, v = -w.v0 * n_pre * H, w.v0
+    for j in range(n):
+        xs[j], vs[j] = x, v
+        t = (j - n_pre) * H
+        a1 = acc(t, x, v)
+        a2 = acc(t + 0.5 * H, x + 0.5 * H * v, v + 0.5 * H * a1)
+        a3 = acc(t + 0.5 * H, x + 0.5 * H * (v + 0.5 * H * a1), v + 0.5 * H * a2)
+        a4 = acc(t + H, x + H * (v + 0.5 * H * a2), v + H * a3)
+        x += H * (v + H * (a1 + a2 + a3) / 6.0)
+        v += H * (a1 + 2.0 * a2 + 2.0 * a3 + a4) / 6.0
+        if t < 0.0 <= t + H:  # land exactly on x = 0 at t = 0 (grid point)
+            x = 0.0
+    return Trajectory(xs, vs, b_c)
+
+
+def sample(traj: Trajectory, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """x (cubic Hermite) and xdot (linear) at the given times [s after contact]."""
+    u = (times + PRE) / H
+    j = np.floor(u).astype(int)
+    s = u - j
+    x = np.asarray(traj.x)
+    v = np.asarray(traj.v)
+    h00 = 2 * s**3 - 3 * s**2 + 1
+    h10 = s**3 - 2 * s**2 + s
+    h01 = -2 * s**3 + 3 * s**2
+    h11 = s**3 - s**2
+    xt = h00 * x[j] + h10 * H * v[j] + h01 * x[j + 1] + h11 * H * v[j + 1]
+    vt = (1 - s) * v[j] + s * v[j + 1]
+    return xt, vt
+
+
+def stay_time(values: np.ndarray, truth: float, tol: float, t: np.ndarray) -> float:
+    """First time from which |values - truth| <= tol * truth for the rest of the run."""
+    ok = np.abs(values - truth) <= tol * abs(truth)
+    if not ok[-1]:
+        return NEVER
+    bad = np.nonzero(~ok)[0]
+    return float(t[0] if bad.size == 0 else t[bad[-1] + 1])
+
+
+def crlb_time(
+    x: np.ndarray, v: np.ndarray, sigma: float, truth: float, which: int, t: np.ndarray
+) -> float:
+    """First time at which 1.96 sqrt(CRLB) <= 1 % of truth (exact regressors)."""
+    sxx, sxv, svv = np.cumsum(x * x), np.cumsum(x * v), np.cumsum(v * v)
+    det = sxx * svv - sxv * sxv
+    num = svv if which == 0 else sxx
+    with np.errstate(divide="ignore", invalid="ignore"):
+        var = np.where(det > 1e-30 * sxx * svv, sigma**2 * num / det, np.inf)
+    ok = 1.96 * np.sqrt(var) <= 0.01 * truth
+    idx = np.nonzero(ok)[0]
+    return float(t[idx[0]]) if idx.size else NEVER
+
+
+def estimators(w: Wall, gate_xdot: float):
+    return {
+        "lbfgs w=0": lambda: LbfgsEstimator(w.z0, 0.1, 0.5, 1e-3, gate_xdot=gate_xdot),
+        "lbfgs w=1 (paper)": lambda: LbfgsEstimator(
+            w.z0, 0.1, 0.5, 1e-3, window=1, gate_xdot=gate_xdot
+        ),
+        "rls 0.995": lambda: RlsEstimator(w.z0, 0.995, gate_xdot=gate_xdot),
+        "batch LS": BatchLeastSquares,
+    }
+
+
+def fmt_time(values: list[float]) -> str:
+    arr = np.asarray(values)
+    med = float(np.median(arr))
+    reached = int(np.isfinite(arr).sum())
+    cell = "never" if not math.isfinite(med) else f"{1e3 * med:.0f} ms"
+    if reached < arr.size:
+        cell += f" ({reached}/{arr.size})"
+    return cell
+
+
+def run(runs: int, seed: int) -> tuple[list[dict], dict[str, list[float]]]:
+    rng = np.random.default_rng(seed)
+    rows: list[dict] = []
+    cpu_all: dict[str, list[float]] = {}
+    for w in WALLS:
+        traj = simulate(w)
+        for fs in (100.0, 1000.0):
+            ts = 1.0 / fs
+            phases = rng.uniform(0.0, 1.0, runs)
+            for sigma in (0.05, 0.5):
+                for realistic in (False, True):
+                    sigma_v = SIGMA_X * fs / math.sqrt(2.0)
+                    gate = max(2e-3, 3.0 * sigma_v) if realistic else 2e-3
+                    makers = estimators(w, gate)
+                    res = {
+                        name: {"k1": [], "k5": [], "b1": [], "b5": [], "cpu": []}
+                        for name in [*makers, "CRLB"]
+                    }
+                    for r in range(runs):
+                        n = int((T_END - ts) / ts - phases[r])
+                        t_all = (np.arange(-1, n + 1) + phases[r]) * ts  # incl. one before
+                        x_all, v_all = sample(traj, t_all)
+                        t, x, v = t_all[1:-1], x_all[1:-1], v_all[1:-1]
+                        force = np.maximum(w.k * x + w.b * v, 0.0)
+                        f_meas = force + rng.normal(0.0, sigma, force.size)
+                        if realistic:
+                            xm = x_all + rng.normal(0.0, SIGMA_X, x_all.size)
+                            x_reg = xm[1:-1]
+                            v_reg = (xm[2:] - xm[:-2]) / (2.0 * ts)
+                        else:
+                            x_reg, v_reg = x, v
+                        samples = list(
+                            zip(x_reg.tolist(), v_reg.tolist(), f_meas.tolist(), strict=True)
+                        )
+                        c = res["CRLB"]
+                        c["k1"].append(crlb_time(x, v, sigma, w.k, 0, t))
+                        c["b1"].append(crlb_time(x, v, sigma, w.b, 1, t))
+                        for name, make in makers.items():
+                            est = make()
+                            ks = np.empty(len(samples))
+                            bs = np.empty(len(samples))
+                            cpu = res[name]["cpu"]
+                            clock = time.perf_counter_ns
+                            for i, (xi, vi, fi) in enumerate(samples):
+                                t0 = clock()
+                                e = est.update(xi, vi, fi)
+                                cpu.append(clock() - t0)
+                                ks[i], bs[i] = e.k, e.b
+                            d = res[name]
+                            d["k1"].append(stay_time(ks, w.k, 0.01, t))
+                            d["k5"].append(stay_time(ks, w.k, 0.05, t))
+                            d["b1"].append(stay_time(bs, w.b, 0.01, t))
+                            d["b5"].append(stay_time(bs, w.b, 0.05, t))
+                    for name, d in res.items():
+                        row = {
+                            "wall": w.name,
+                            "fs": fs,
+                            "sigma": sigma,
+                            "regressors": "realistic" if realistic else "exact",
+                            "estimator": name,
+                            **{m: d[m] for m in ("k1", "k5", "b1", "b5")},
+                        }
+                        if d["cpu"]:
+                            cpu_us = np.asarray(d["cpu"]) / 1e3
+                            row["p50"] = float(np.percentile(cpu_us, 50))
+                            row["p99"] = float(np.percentile(cpu_us, 99))
+                            cpu_all.setdefault(name, []).extend(cpu_us.tolist())
+                        rows.append(row)
+    return rows, cpu_all
+
+
+def table(rows: list[dict]) -> list[str]:
+    head = (
+        "| wall | rate | sigma_F | regressors | estimator | k 1 % | k 5 % | b 1 % | b 5 % "
+        "| p50 us | p99 us |"
+    )
+    out = [head, "|" + "---|" * 11]
+    for r in rows:
+        cells = [r["wall"], f"{r['fs']:.0f} Hz", f"{r['sigma']} N", r["regressors"], r["estimator"]]
+        for m in ("k1", "k5", "b1", "b5"):
+            cells.append(fmt_time(r[m]) if r[m] else "")
+        cells += [f"{r['p50']:.1f}" if "p50" in r else "", f"{r['p99']:.1f}" if "p99" in r else ""]
+        out.append("| " + " | ".join(cells) + " |")
+    return out
+
+
+def goals(rows: list[dict], cpu_all: dict[str, list[float]]) -> list[str]:
+    out = []
+    by = {(r["wall"], r["fs"], r["sigma"], r["regressors"], r["estimator"]): r for r in rows}
+    ok_all = True
+    for (wall, fs, sigma, reg, name), r in by.items():
+        if name != "lbfgs w=0" or reg != "exact":
+            continue
+        c = by[(wall, fs, sigma, reg, "CRLB")]
+        t_l = float(np.median(r["k1"]))
+        t_c = float(np.median(c["k1"]))
+        if not math.isfinite(t_c):
+            verdict = "n/a (CRLB time beyond the run)" + ("" if math.isfinite(t_l) else "")
+        else:
+            passed = t_l <= 1.5 * t_c
+            ok_all &= passed
+            verdict = f"{'PASS' if passed else 'FAIL'} (ratio {t_l / t_c:.2f})"
+        out.append(
+            f"- {wall}, {fs:.0f} Hz, sigma_F {sigma} N: lbfgs w=0 k 1 % at "
+            f"{fmt_time(r['k1'])} vs CRLB {fmt_time(c['k1'])}: {verdict}"
+        )
+    cpu = np.asarray(cpu_all["lbfgs w=0"])
+    p50, p99 = np.percentile(cpu, 50), np.percentile(cpu, 99)
+    cpu_ok = p50 <= 30.0 and p99 <= 100.0
+    out.append(
+        f"- lbfgs w=0 update CPU over all {cpu.size} updates: p50 {p50:.1f} us, "
+        f"p99 {p99:.1f} us (goal <= 30 / 100 us): {'PASS' if cpu_ok else 'FAIL'}"
+    )
+    out.insert(
+        0,
+        f"Overall: k-time goal {'PASS' if ok_all else 'FAIL'}, "
+        f"CPU goal {'PASS' if cpu_ok else 'FAIL'}.",
+    )
+    for name, vals in cpu_all.items():
+        a = np.asarray(vals)
+        out.append(
+            f"- {name}: all updates p50 {np.percentile(a, 50):.1f} us, "
+            f"p99 {np.percentile(a, 99):.1f} us"
+        )
+    return out
+
+
+def write_doc(path: Path, rows, cpu_all, runs, seed, elapsed) -> str:
+    lines = [
+        "# Estimation benchmark",
+        "",
+        "Generated by `tools/bench_estimation.py` (do not edit by hand; rerun it).",
+        f"{runs} Monte Carlo runs per scenario, seed {seed}, {elapsed:.0f} s, "
+        f"Python {platform.python_version()} on {platform.machine()}.",
+        "",
+        "## Set-up",
+        "- Plant: M xdd = F_c - F_e, Kelvin-Voigt wall F_e = max(0, k x + b xdot) for x > 0,",
+        f"  RK4 at {H * 1e6:.0f} us; approach at v0 with F_c = 0, contact at t = 0; in contact",
+        f"  F_c = F_d + {KP:g} (F_d - F_e) - b_c xdot with b_c giving a critically damped loop.",
+        "- paper_sim: M = 1 kg, k = 1e4 N/m, b = 20 N s/m, v0 = 2 m/s, F_d = 10 N, z0 = [1000, 0].",
+        "- balloon: M = 1 kg, k = 500 N/m, b = 5 N s/m, v0 = 0.03 m/s, F_d = 5 N, z0 = [50, 0].",
+        f"- {T_END:g} s after contact; sampling phase uniform per run; force noise sigma_F.",
+        "- exact regressors: true x, xdot at the force sample time. realistic: x + N(0, "
+        f"{SIGMA_X:g} m), xdot = (x[i+1] - x[i-1]) / (2 Ts) paired with F[i] (time-aligned, one",
+        "  sample late); gate_xdot = max(2e-3, 3 sigma_v) with sigma_v = 0.71 sigma_x f_s.",
+        "- Estimators: `LbfgsEstimator(z0, 0.1, 0.5, 1e-3)` (the paper's delta1, delta2 and",
+        "  simulation epsilon) with window 0 (all contact samples) and window 1 (the paper's",
+        "  literal single-sample cost); `RlsEstimator(z0, 0.995)`; `BatchLeastSquares()`.",
+        "- k 1 % etc.: median over runs of the time after contact from which the estimate stays",
+        "  within 1 % (5 %) of the truth until the end; `never` if the median run never does;",
+        "  (n/N) counts the runs that did. CRLB row: first sample with 1.96 sqrt(CRLB) <= 1 % of",
+        "  the true value, from the realised exact regressors and sigma_F (what an efficient",
+        "  unbiased estimator reaches with 95 % probability). CPU: time.perf_counter_ns around",
+        "  each `update`, p50 / p99 over all updates of the scenario.",
+        "",
+        "## Goals",
+        *goals(rows, cpu_all),
+        "",
+        "## Results",
+        *table(rows),
+        "",
+        "## Reading the table",
+        "- The CRLB row is a 95 % criterion, the estimator cells are medians: an efficient",
+        "  estimator's median can come before the CRLB time (goal ratios below 1).",
+        "- A time close to the end of the run (e.g. > 1.9 s) means the estimate wanders in and",
+        "  out of the band until the end: in effect, not converged.",
+        "- lbfgs w=0 and batch LS agree almost everywhere: the warm-started L-BFGS on the",
+        "  all-samples cost tracks the least-squares solution; RLS differs by its prior and",
+        "  forgetting.",
+        "- The information about b comes from the impact transient only; once xdot ~ 0 it",
+        "  stops growing, so at 0.5 N (and on the slow balloon at any noise) b is not",
+        "  identifiable to 1 % by any estimator: compare with the CRLB row.",
+        "- window=1 minimises one residual per sample: its minimiser is a line, b is not",
+        "  identified and k follows (F - b xdot) / x of each sample, i.e. the noise of one",
+        "  sample.",
+        "- realistic regressors add errors-in-variables bias: the central difference spans",
+        "  2 Ts, which is long against the paper_sim transient at 100 Hz.",
+        "",
+    ]
+    text = "\n".join(lines)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
+    return text
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=30)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=Path(__file__).resolve().parent.parent / "docs" / "estimation-benchmark.md",
+    )
+    args = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    rows, cpu_all = run(args.runs, args.seed)
+    elapsed = time.perf_counter() - t0
+    print("\n".join(table(rows)))
+    print()
+    print("\n".join(goals(rows, cpu_all)))
+    write_doc(args.out, rows, cpu_all, args.runs, args.seed, elapsed)
+    print(f"\nwrote {args.out} ({elapsed:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
