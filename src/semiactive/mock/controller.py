@@ -14,22 +14,22 @@ loses data packages, never the others). Facts the emulation follows are in
 ``/work/shared/docs/ur-controller-emulation.md``.
 
 Times in events are ``time.monotonic()``; the RTDE ``timestamp`` is seconds since the
-mock started (:attr:`MockUR.t0`), advancing by exactly one period per tick.
+mock started (``t0``), advancing by exactly one period per tick.
 """
 
 from __future__ import annotations
 
 import copy
 import json
+import math
 import os
 import queue
-import subprocess
-import sys
-import math
 import re
 import select
 import signal
 import socket
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -1273,6 +1273,327 @@ def _offset_after(text: str, marker: str) -> int:
         return 0
     v = int(m.group(1))
     return v if v in (0, 24) else 0
+
+
+# ---------------------------------------------------------------------- process facade
+_SERVER_OPS = {
+    "status": lambda s: s.status(),
+    "truth": lambda s: s.truth_copy(),
+    "value": lambda s, name: s.value(name),
+    "penetration": lambda s: s.penetration(),
+    "contact_force": lambda s: s.contact_force(),
+    "tcp_pose": lambda s: s.tcp_pose(),
+    "tcp_speed": lambda s: s.tcp_speed(),
+    "set_protective_stop": lambda s, on: s.set_protective_stop(on),
+    "inject": lambda s, kind: s.inject(kind),
+    "drop_rtde": lambda s: s.drop_rtde(),
+    "set_sensor": lambda s, stall, overload: s.set_sensor(stall, overload),
+    "last_script": lambda s: s.last_script,
+    "cpu": lambda s: time.process_time(),
+}
+
+
+def _child_main(fd: int) -> int:
+    """Entry point of the mock's child process: serve a :class:`MockServer` and answer the
+    parent's requests over the inherited socket ``fd``; exit when the parent goes away."""
+    from multiprocessing.connection import Connection
+
+    conn = Connection(fd)
+    out_lock = threading.Lock()
+
+    def send(msg: tuple) -> None:
+        with out_lock:
+            conn.send(msg)
+
+    try:
+        kwargs = conn.recv()
+    except (EOFError, OSError):
+        return 1
+    events: queue.SimpleQueue = queue.SimpleQueue()
+    try:
+        server = MockServer(**kwargs, on_event=events.put)
+        server.start()
+    except Exception as e:
+        send(("error", f"{type(e).__name__}: {e}"))
+        return 1
+
+    def forward() -> None:  # the I/O thread never blocks on the parent
+        while True:
+            rec = events.get()
+            if rec is None:
+                return
+            try:
+                send(("event", rec))
+            except OSError:
+                return
+
+    fwd = threading.Thread(target=forward, name="mock-ur-events", daemon=True)
+    fwd.start()
+    send(("ready", {"t0": server.t0, "period": server.period, "version": server.version,
+                    "sensor_port": server.sensor_port, "sensor": server.sensor_kind,
+                    "pid": os.getpid()}))
+    try:
+        while True:
+            try:
+                op, args = conn.recv()
+            except (EOFError, OSError):
+                break
+            if op == "stop":
+                break
+            try:
+                result: tuple = ("ok", _SERVER_OPS[op](server, *args))
+            except Exception as e:
+                result = ("err", f"{type(e).__name__}: {e}")
+            send(("reply", result))
+    finally:
+        server.stop()
+        events.put(None)
+        fwd.join(timeout=2.0)
+        try:
+            send(("stopped",))
+        except OSError:
+            pass
+    return 0
+
+
+class MockUR:
+    """The mock UR10 controller, served by a child process; context manager.
+
+    ``ur_rtde``'s constructors hold the Python GIL while they block on the handshake, so a
+    mock served by a thread of the client's own process deadlocks: this facade runs a
+    :class:`MockServer` in a child interpreter and talks to it over a socket pair. The
+    API reads like an in-process object: ``events`` (list of dicts, appended as the child
+    reports them), ``truth`` (a snapshot copy of the :class:`WorkCell`; ``lock`` is kept
+    for ``with mock.lock:`` readers), ``t0`` (monotonic time of tick 0; monotonic clocks
+    agree across processes), ``period``, ``version``, ``profile``, ``sensor_port``, ``pid``.
+    ``stop()`` stops the child (which joins its threads and closes its sockets).
+    """
+
+    def __init__(self, cfg: Config, host: str = "127.0.0.1", faults: Iterable[str] = (),
+                 events_path: str | None = None, sensor: str = "udp",
+                 *, startup_timeout: float = 30.0) -> None:
+        if sensor not in ("udp", "usb", "none"):
+            raise ValueError(f"sensor must be udp, usb or none, got {sensor!r}")
+        self.faults = list(faults)
+        for f in self.faults:
+            parse_fault(f)
+        self.cfg = cfg
+        self.host = host
+        self.events_path = events_path
+        self.sensor_kind = sensor
+        self.profile = PROFILES[cfg.robot.profile]
+        self.version: tuple[int, ...] = self.profile.version
+        self.period = float(cfg.robot_period())
+        self.rate = 1.0 / self.period
+        self.startup_timeout = startup_timeout
+        self.lock = threading.RLock()
+        self.events: list[dict] = []
+        self.t0 = 0.0
+        self.sensor_port: int | str | None = None
+        self.pid: int | None = None
+        self._ev_lock = threading.Lock()
+        self._proc: subprocess.Popen | None = None
+        self._conn: Any = None
+        self._reader: threading.Thread | None = None
+        self._replies: queue.SimpleQueue = queue.SimpleQueue()
+        self._call_lock = threading.Lock()
+
+    def __enter__(self) -> MockUR:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def start(self) -> None:
+        """Spawn the child and wait until its ports are bound. Raises OSError on failure."""
+        if self._proc is not None:
+            return
+        from multiprocessing.connection import Connection
+
+        mine, theirs = socket.socketpair()
+        src = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+        env = dict(os.environ)
+        env["PYTHONPATH"] = src + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH")
+                                   else "")
+        code = ("import sys; from semiactive.mock.controller import _child_main; "
+                f"sys.exit(_child_main({theirs.fileno()}))")
+        try:
+            self._proc = subprocess.Popen([sys.executable, "-c", code],
+                                          pass_fds=[theirs.fileno()], env=env)
+        finally:
+            theirs.close()
+        self._conn = Connection(mine.detach())
+        self._reader = threading.Thread(target=self._read, name=f"mock-ur-reader-{self.host}",
+                                        daemon=True)
+        self._reader.start()
+        self._conn.send({"cfg": self.cfg, "host": self.host, "faults": self.faults,
+                         "events_path": self.events_path, "sensor": self.sensor_kind})
+        try:
+            msg = self._replies.get(timeout=self.startup_timeout)
+        except queue.Empty:
+            msg = ("error", f"no answer within {self.startup_timeout} s")
+        if msg[0] != "ready":
+            self._kill()
+            raise OSError(f"mock UR on {self.host} failed to start: {msg[1]}")
+        info = msg[1]
+        self.t0 = info["t0"]
+        self.period = info["period"]
+        self.rate = 1.0 / self.period
+        self.version = tuple(info["version"])
+        self.sensor_port = info["sensor_port"]
+        self.sensor_kind = info["sensor"]
+        self.pid = info["pid"]
+
+    def _read(self) -> None:
+        conn = self._conn
+        while True:
+            try:
+                msg = conn.recv()
+            except (EOFError, OSError):
+                self._replies.put(("error", "mock process exited"))
+                return
+            if msg[0] == "event":
+                with self._ev_lock:
+                    self.events.append(msg[1])
+            elif msg[0] == "reply":
+                self._replies.put(msg[1])
+            else:  # ready / error / stopped
+                self._replies.put(msg)
+
+    def stop(self) -> None:
+        """Stop the child: it closes every socket and joins its threads. Idempotent."""
+        proc = self._proc
+        if proc is None:
+            return
+        with self._call_lock:
+            try:
+                self._conn.send(("stop", ()))
+                deadline = time.monotonic() + 5.0
+                while time.monotonic() < deadline:
+                    msg = self._replies.get(timeout=max(0.01, deadline - time.monotonic()))
+                    if msg[0] in ("stopped", "error"):
+                        break
+            except (OSError, queue.Empty):
+                pass
+        self._kill()
+
+    def _kill(self) -> None:
+        proc, self._proc = self._proc, None
+        if proc is not None:
+            try:
+                proc.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(timeout=5.0)
+        if self._conn is not None:
+            self._conn.close()
+        if self._reader is not None:
+            self._reader.join(timeout=2.0)
+            self._reader = None
+        self._conn = None
+
+    def _call(self, op: str, *args: Any, timeout: float = 10.0) -> Any:
+        with self._call_lock:
+            if self._proc is None or self._conn is None:
+                raise RuntimeError("mock UR is not running")
+            self._conn.send((op, args))
+            try:
+                status, value = self._replies.get(timeout=timeout)
+            except queue.Empty:
+                raise RuntimeError(f"mock UR did not answer {op!r}") from None
+        if status != "ok":
+            raise RuntimeError(f"mock UR {op!r}: {value}")
+        return value
+
+    # --- state
+    @property
+    def truth(self) -> WorkCell:
+        """A snapshot copy of the work cell (pose, speed, target, contact, surface)."""
+        return self._call("truth")
+
+    def status(self) -> dict:
+        return self._call("status")
+
+    @property
+    def runtime_state(self) -> int:
+        return self.status()["runtime_state"]
+
+    @property
+    def program_running(self) -> bool:
+        return self.status()["program_running"]
+
+    @property
+    def protective_stopped(self) -> bool:
+        return self.status()["protective_stopped"]
+
+    @property
+    def speedl_count(self) -> int:
+        return self.status()["speedl_count"]
+
+    @property
+    def malformed(self) -> int:
+        return self.status()["malformed"]
+
+    def value(self, name: str) -> tuple:
+        """Current value of RTDE output ``name`` (tuple of scalars)."""
+        return self._call("value", name)
+
+    def clock(self) -> float:
+        """Seconds since tick 0, the scale of the RTDE ``timestamp``."""
+        return time.monotonic() - self.t0
+
+    def penetration(self) -> float:
+        return self._call("penetration")
+
+    def contact_force(self) -> float:
+        """Force [N] along the contact axis (surface plus any force-spike obstacle)."""
+        return self._call("contact_force")
+
+    def tcp_pose(self) -> np.ndarray:
+        return self._call("tcp_pose")
+
+    def tcp_speed(self) -> np.ndarray:
+        return self._call("tcp_speed")
+
+    def last_script(self) -> str:
+        """The last program received on the script port."""
+        return self._call("last_script")
+
+    def cpu_time(self) -> float:
+        """CPU seconds used by the mock process (all its threads)."""
+        return self._call("cpu")
+
+    # --- drills
+    def set_protective_stop(self, on: bool = True) -> None:
+        self._call("set_protective_stop", on)
+
+    def inject(self, kind: str) -> None:
+        """Trigger a fault now (``sensor-stall``, ``protective-stop``, ...)."""
+        parse_fault(kind)
+        self._call("inject", kind)
+
+    def drop_rtde(self) -> None:
+        self._call("drop_rtde")
+
+    def set_sensor(self, stall: bool | None = None, overload: bool | None = None) -> None:
+        self._call("set_sensor", stall, overload)
+
+    # --- events
+    def events_named(self, name: str) -> list[dict]:
+        with self._ev_lock:
+            return [e for e in self.events if e["event"] == name]
+
+    def wait_event(self, name: str, timeout: float = 5.0, after: float = 0.0) -> dict | None:
+        """The first event ``name`` with ``t >= after``, waiting up to ``timeout`` s."""
+        deadline = time.monotonic() + timeout
+        while True:
+            for e in self.events_named(name):
+                if e["t"] >= after:
+                    return e
+            if time.monotonic() >= deadline:
+                return None
+            time.sleep(0.002)
 
 
 def run_mock(cfg: Config, host: str = "127.0.0.1", faults: Iterable[str] = (),
