@@ -66,27 +66,22 @@ CMD_FORCE_MODE = 6
 CMD_SPEEDJ = 9
 CMD_SPEEDL = 10
 CMD_SERVOJ = 11
-CMD_SERVOC = 12
 CMD_SPEED_STOP = 15
 CMD_SERVO_STOP = 16
 CMD_SERVOL = 24
 CMD_STOPL = 33
 CMD_STOPJ = 34
 CMD_SET_WATCHDOG = 35
-CMD_JOG_START = 41
-CMD_SET_EXTERNAL_FT = 55
-CMD_DIRECT_TORQUE = 66
 CMD_STOP_SCRIPT = 255
-#: commands the script processes every cycle, answering 1 (ready)
-REALTIME_COMMANDS = frozenset({CMD_FORCE_MODE, CMD_SPEEDJ, CMD_SPEEDL, CMD_SERVOJ, CMD_SERVOC,
-                               CMD_SERVOL, CMD_JOG_START, CMD_SET_EXTERNAL_FT,
-                               CMD_DIRECT_TORQUE})
+#: commands the uploaded script processes every cycle, answering 1 (ready) (its main loop)
+REALTIME_COMMANDS = frozenset({6, 9, 10, 11, 24, 25, 26, 27, 38, 58, 66, 67, 68, 69, 70, 71})
 COMMAND_NAMES = {1: "moveJ", 2: "moveJ_IK", 3: "moveL", 4: "moveL_FK", 6: "forceMode",
                  7: "forceModeStop", 8: "zeroFtSensor", 9: "speedJ", 10: "speedL",
                  11: "servoJ", 12: "servoC", 15: "speedStop", 16: "servoStop",
                  17: "setPayload", 18: "teachMode", 19: "endTeachMode", 24: "servoL",
                  33: "stopL", 34: "stopJ", 35: "setWatchdog", 41: "jogStart", 42: "jogStop",
-                 255: "stopScript"}
+                 25: "toolContact", 26: "getStepTime", 38: "getJointTorques",
+                 58: "getActualToolFlangePose", 66: "directTorque", 255: "stopScript"}
 
 PROGRAM_STOP_DECEL = 3.0  # m/s^2: ramp when a program ends (stopScript, watchdog, dashboard)
 REST_SPEED = 1e-9  # m/s: "at rest" for blocking stops
@@ -258,6 +253,9 @@ class MockServer:
         self._pending: Callable[[], bool] | None = None
         self._motion: _MoveL | None = None
         self._last_cmd = CMD_NONE
+        self._async_wr = 0
+        self._async_op = 0
+        self._async_motion = False
         self.watchdog_hz = 0.0
         self.last_input_t = 0.0
         self.speedl_count = 0
@@ -461,7 +459,7 @@ class MockServer:
             if on and not self.protective_stopped:
                 self.protective_stopped = True
                 self.truth.robot.halt()
-                self._motion = None
+                self._cancel_motion()
                 self._pending = None
                 if self.program_running:
                     self.program_running = False
@@ -679,6 +677,9 @@ class MockServer:
             for _ in range(min(steps, 5)):
                 if self._motion is not None and self._motion.step(dt):
                     self._motion = None
+                    if self._async_motion:
+                        self._async_motion = False
+                        self._async_progress(-1)
                 self.truth.tick(dt)
             if steps > 5:
                 self.truth.tick(dt * (steps - 5))
@@ -983,6 +984,24 @@ class MockServer:
             else:
                 self._pending = done
 
+    def _async_progress(self, value: int) -> None:
+        """The script's ``write_async_progress_register``: output_int_register[o+2] holds
+        the op id (bits 24-30), a write counter (16-23), running (15), progress (0-14)."""
+        self._async_wr = self._async_wr + 1 if self._async_wr < 127 else 0
+        if value == 0:
+            self._async_op = self._async_op + 1 if self._async_op < 127 else 0
+        reg = self._async_wr * 65536 + self._async_op * 16777216
+        if value >= 0:
+            reg += min(value, 32767) + 32768
+        self._set_out_int(self.off_int + 2, reg)
+
+    def _cancel_motion(self) -> None:
+        """``stop_async_move()``: abandon a moveL in progress."""
+        self._motion = None
+        if self._async_motion:
+            self._async_motion = False
+            self._async_progress(-1)
+
     def _doubles(self, n: int) -> list[float]:
         f = self.off_float
         return self.in_double[f:f + n]
@@ -992,7 +1011,7 @@ class MockServer:
         if cmd == CMD_SPEEDL:
             d = self._doubles(8)
             if all(math.isfinite(x) for x in d):
-                self._motion = None
+                self._cancel_motion()
                 robot.speed_l(np.array(d[:6]), d[6])
             if self._last_cmd != CMD_SPEEDL:
                 self._event("speedL", speed=d[:6], accel=d[6], count=self.speedl_count)
@@ -1016,7 +1035,7 @@ class MockServer:
             return True
         if cmd in (CMD_SPEED_STOP, CMD_STOPL, CMD_STOPJ, CMD_SERVO_STOP):
             decel = d[0] if math.isfinite(d[0]) and d[0] > 0 else 10.0
-            self._motion = None
+            self._cancel_motion()
             robot.stop(decel)
             self._event(name, deceleration=decel)
             asynchronous = cmd == CMD_STOPL and self.in_int[self.off_int + 1] == 1
@@ -1031,9 +1050,12 @@ class MockServer:
             if not all(math.isfinite(x) for x in d):
                 self._event(name, error="non-finite arguments")
                 return True
+            self._cancel_motion()
             self._motion = _MoveL(robot, d[:6], d[6], d[7])
             self._event(name, pose=d[:6], speed=d[6], accel=d[7])
             if self.in_int[self.off_int + 1] == 1:
+                self._async_motion = True
+                self._async_progress(0)
                 return True
             return lambda: self._motion is None
         self._event(name, cmd=cmd)
@@ -1046,7 +1068,7 @@ class MockServer:
         self.watchdog_hz = 0.0
         self._pending = None
         self._executing = False
-        self._motion = None
+        self._cancel_motion()
         self._last_cmd = CMD_NONE
         if not self.protective_stopped:
             self.truth.robot.stop(PROGRAM_STOP_DECEL)
@@ -1069,6 +1091,7 @@ class MockServer:
             self._executing = False
             self._last_cmd = CMD_NONE
             self.watchdog_hz = 0.0
+            self._async_progress(-1)
             self._set_out_int(self.off_int, 1)
             self._event("script", name=name, size=len(text), int_offset=self.off_int,
                         float_offset=self.off_float)

@@ -1,0 +1,260 @@
+"""The UR robot backend over the unmodified ``ur_rtde`` client.
+
+:class:`URBackend` opens ``RTDEReceiveInterface(host, rate_hz, VARIABLES)`` and
+``RTDEControlInterface(host, rate_hz)`` (so ``initPeriod``/``waitPeriod`` pace at the trial
+rate), checks the preconditions before any motion (:meth:`preflight`), arms the RTDE
+watchdog, and exposes the few calls the runner needs: :meth:`read`, :meth:`speed_l`,
+:meth:`speed_stop`, :meth:`kick`, :meth:`close`.
+
+Units: poses [m, rad] and speeds [m/s, rad/s] in the robot base frame, as RTDE reports them.
+
+GIL note: ``ur_rtde`` 1.6.5 keeps the Python GIL during its blocking calls (constructors,
+commands, ``waitPeriod``). A mock controller written in Python therefore cannot run in the
+same process as this client: it must be served from another process.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import socket
+import time
+from dataclasses import dataclass
+
+VARIABLES = ["timestamp", "actual_TCP_pose", "actual_TCP_speed", "actual_TCP_force",
+             "robot_mode", "safety_mode", "runtime_state", "robot_status_bits",
+             "safety_status_bits"]
+RTDE_PORT = 30004
+DASHBOARD_PORT = 29999
+ROBOT_MODE_RUNNING = 7
+SAFETY_MODE_NORMAL = 1
+RUNTIME_PLAYING = 2
+PROTECTIVE_BIT = 1 << 2
+EMERGENCY_BITS = (1 << 5) | (1 << 6) | (1 << 7)  # system / robot / emergency stopped
+PROGRAM_RUNNING_BIT = 1 << 1
+STALE_TIMESTAMP_S = 0.25  # RTDE timestamp frozen this long (host clock) -> disconnected
+ROBOT_MODES = {-1: "NO_CONTROLLER", 0: "DISCONNECTED", 1: "CONFIRM_SAFETY", 2: "BOOTING",
+               3: "POWER_OFF", 4: "POWER_ON", 5: "IDLE", 6: "BACKDRIVE", 7: "RUNNING",
+               8: "UPDATING_FIRMWARE"}
+
+
+class RobotError(RuntimeError):
+    """The robot cannot be used: unreachable, refused the connection, or a failed
+    precondition. ``str()`` is one line for the operator."""
+
+
+@dataclass(frozen=True)
+class RobotState:
+    """One read of the RTDE receive interface (host time ``t_host`` = ``time.monotonic()``)."""
+
+    t_host: float
+    timestamp: float
+    pose: list[float]
+    speed: list[float]
+    force: list[float]
+    robot_mode: int
+    safety_mode: int
+    runtime_state: int
+    robot_status_bits: int
+    safety_status_bits: int
+    connected: bool
+
+    @property
+    def protective_stop(self) -> bool:
+        return bool(self.safety_status_bits & (PROTECTIVE_BIT | EMERGENCY_BITS))
+
+    @property
+    def program_running(self) -> bool:
+        return bool(self.robot_status_bits & PROGRAM_RUNNING_BIT) \
+            or self.runtime_state == RUNTIME_PLAYING
+
+
+def _probe(host: str, port: int, timeout: float) -> None:
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            pass
+    except OSError as e:
+        raise RobotError(f"robot {host}: cannot connect to port {port} "
+                         f"({e.strerror or e.__class__.__name__})") from None
+
+
+def dashboard_version(host: str, timeout: float = 1.0) -> str | None:
+    """PolyScope version line from the dashboard server (None if unavailable)."""
+    try:
+        with socket.create_connection((host, DASHBOARD_PORT), timeout=timeout) as s:
+            f = s.makefile("rwb")
+            f.readline()  # welcome
+            f.write(b"PolyscopeVersion\n")
+            f.flush()
+            line = f.readline().decode(errors="replace").strip()
+    except OSError:
+        return None
+    return line or None
+
+
+class URBackend:
+    """A UR arm driven by ``speedL`` along one axis. Use as a context manager or call
+    :meth:`connect` / :meth:`close`. ``robot_cfg`` is :class:`semiactive.config.RobotConfig`."""
+
+    def __init__(self, host: str, rate_hz: float, robot_cfg, connect_timeout: float = 2.0
+                 ) -> None:
+        self.host = host
+        self.rate_hz = float(rate_hz)
+        self.cfg = robot_cfg
+        self.axis = [float(a) for a in robot_cfg.axis]
+        self.connect_timeout = connect_timeout
+        self.rtde_r = None
+        self.rtde_c = None
+        self.controller_version: str | None = None
+        self.commands_failed = 0
+        self._last_ts: float | None = None
+        self._last_ts_change = 0.0
+        self.watchdog_armed = False
+
+    # -- lifecycle ------------------------------------------------------------------------------
+    def connect(self) -> None:
+        """Open both interfaces. Raises :class:`RobotError` with one clear line."""
+        import rtde_control
+        import rtde_receive
+
+        _probe(self.host, RTDE_PORT, self.connect_timeout)
+        _probe(self.host, DASHBOARD_PORT, self.connect_timeout)
+        self.controller_version = dashboard_version(self.host)
+        try:
+            self.rtde_r = rtde_receive.RTDEReceiveInterface(self.host, self.rate_hz, VARIABLES)
+        except RuntimeError as e:
+            self.close()
+            raise RobotError(f"robot {self.host}: RTDE receive interface failed: {e}") from None
+        state = self.read()
+        if state.protective_stop:
+            # the control interface would upload its script and fail; refuse first
+            self.close()
+            raise RobotError(self._refusal(state))
+        try:
+            self.rtde_c = rtde_control.RTDEControlInterface(self.host, self.rate_hz)
+        except RuntimeError as e:
+            self.close()
+            raise RobotError(f"robot {self.host}: RTDE control interface failed: {e}") from None
+
+    def _refusal(self, st: RobotState) -> str:
+        if st.safety_status_bits & EMERGENCY_BITS:
+            why = "emergency stop is active"
+        elif st.safety_status_bits & PROTECTIVE_BIT:
+            why = "robot is in protective stop"
+        elif st.robot_mode != ROBOT_MODE_RUNNING:
+            why = f"robot mode is {ROBOT_MODES.get(st.robot_mode, st.robot_mode)}, not RUNNING"
+        elif st.safety_mode != SAFETY_MODE_NORMAL:
+            why = f"safety mode is {st.safety_mode}, not NORMAL (1)"
+        elif not st.connected:
+            why = "RTDE connection lost"
+        else:
+            why = "control script is not running"
+        return f"robot {self.host}: refusing to move: {why}"
+
+    def preflight(self) -> RobotState:
+        """Check connected, robot mode RUNNING, safety mode NORMAL, no protective/emergency
+        stop, control script running. Raises :class:`RobotError`; returns the state."""
+        st = self.read()
+        ok = (st.connected and st.robot_mode == ROBOT_MODE_RUNNING
+              and st.safety_mode == SAFETY_MODE_NORMAL and not st.protective_stop
+              and self.rtde_c is not None and self.rtde_c.isConnected()
+              and self.rtde_c.isProgramRunning())
+        if not ok:
+            raise RobotError(self._refusal(st))
+        return st
+
+    def arm_watchdog(self) -> bool:
+        """``setWatchdog(robot.watchdog_hz)``: the program stops when commands stop."""
+        ok = bool(self.rtde_c.setWatchdog(float(self.cfg.watchdog_hz)))
+        self.watchdog_armed = ok
+        return ok
+
+    def close(self) -> None:
+        """stopScript, then disconnect both interfaces. Idempotent, never raises."""
+        c, self.rtde_c = self.rtde_c, None
+        r, self.rtde_r = self.rtde_r, None
+        if c is not None:
+            try:
+                if c.isConnected():
+                    c.stopScript()
+            except RuntimeError:
+                pass
+            try:
+                c.disconnect()
+            except RuntimeError:
+                pass
+        if r is not None:
+            try:
+                r.disconnect()
+            except RuntimeError:
+                pass
+
+    def __enter__(self) -> URBackend:
+        self.connect()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- per cycle ------------------------------------------------------------------------------
+    def read(self) -> RobotState:
+        r = self.rtde_r
+        now = time.monotonic()
+        nan6 = [math.nan] * 6
+        if r is None:
+            return RobotState(now, math.nan, nan6, nan6, nan6, -1, -1, -1, 0, 0, False)
+        connected = bool(r.isConnected())
+        ts = float(r.getTimestamp())
+        if ts != self._last_ts:
+            self._last_ts = ts
+            self._last_ts_change = now
+        elif now - self._last_ts_change > STALE_TIMESTAMP_S:
+            connected = False
+        if self.rtde_c is not None and not self.rtde_c.isConnected():
+            connected = False
+        return RobotState(now, ts, list(r.getActualTCPPose()), list(r.getActualTCPSpeed()),
+                          list(r.getActualTCPForce()), int(r.getRobotMode()),
+                          int(r.getSafetyMode()), int(r.getRuntimeState()),
+                          int(r.getRobotStatus()), int(r.getSafetyStatusBits()), connected)
+
+    def speed_l(self, v_axis: float) -> bool:
+        """``speedL(axis * v, acceleration, speedl_time)``; also kicks the watchdog.
+        False when the command did not reach a running program."""
+        c = self.rtde_c
+        if c is None:
+            return False
+        a = self.axis
+        ok = bool(c.speedL([a[0] * v_axis, a[1] * v_axis, a[2] * v_axis, 0.0, 0.0, 0.0],
+                           float(self.cfg.acceleration), float(self.cfg.speedl_time)))
+        if not ok:
+            self.commands_failed += 1
+        return ok
+
+    def speed_stop(self) -> bool:
+        """``speedStop(stop_deceleration)``; False if it could not be sent."""
+        c = self.rtde_c
+        if c is None:
+            return False
+        try:
+            if not c.isConnected():
+                return False
+            return bool(c.speedStop(float(self.cfg.stop_deceleration)))
+        except RuntimeError:
+            return False
+
+    def kick(self) -> bool:
+        c = self.rtde_c
+        return bool(c.kickWatchdog()) if c is not None else False
+
+    def reachable(self) -> bool:
+        """Connected and not safety-stopped: commands can still reach the program."""
+        st = self.read()
+        return st.connected and not st.protective_stop
+
+
+def parse_version(text: str | None) -> str | None:
+    """``"URSoftware 5.15.0.112416 (...)"`` -> ``"5.15.0.112416"``."""
+    if not text:
+        return None
+    m = re.search(r"\d+\.\d+\.\d+(?:\.\d+)?", text)
+    return m.group(0) if m else text
