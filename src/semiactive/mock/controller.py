@@ -262,6 +262,8 @@ class MockServer:
         self.first_speedl_t: float | None = None
         self.malformed = 0
         self.tick_count = 0
+        self.max_late = 0.0  # s, worst tick lateness
+        self.late_ticks = 0  # ticks more than one period late
         self.t0 = 0.0
         self.in_int = [0] * 48
         self.in_double = [0.0] * 48
@@ -495,7 +497,8 @@ class MockServer:
                 "runtime_state": self.runtime_state, "program_running": self.program_running,
                 "protective_stopped": self.protective_stopped,
                 "speedl_count": self.speedl_count, "malformed": self.malformed,
-                "tick_count": self.tick_count, "watchdog_hz": self.watchdog_hz,
+                "tick_count": self.tick_count, "max_late": self.max_late,
+                "late_ticks": self.late_ticks, "watchdog_hz": self.watchdog_hz,
                 "spike": self.spike, "int_offset": self.off_int,
                 "float_offset": self.off_float, "rtde_dropped": self._rtde_dropped,
                 "out_int": list(self.out_int), "in_int": list(self.in_int),
@@ -616,6 +619,13 @@ class MockServer:
             self.out_int[i] = value
             self._values[f"output_int_register_{i}"] = (value,)
 
+    def _set_out_doubles(self, values: Sequence[float]) -> None:
+        for k, x in enumerate(values):
+            i = self.off_float + k
+            if 0 <= i < 48:
+                self.out_double[i] = float(x)
+                self._values[f"output_double_register_{i}"] = (float(x),)
+
     # ------------------------------------------------------------------ the loop
     def _run(self) -> None:
         period = self.period
@@ -625,7 +635,12 @@ class MockServer:
             while self._running:
                 now = time.monotonic()
                 if now >= next_tick:
-                    late = int((now - next_tick) / period)
+                    lateness = now - next_tick
+                    if lateness > self.max_late:
+                        self.max_late = lateness
+                    if lateness > period:
+                        self.late_ticks += 1
+                    late = int(lateness / period)
                     steps = 1 if late < 1 else (late + 1 if late > 5 else 1)
                     next_tick += steps * period
                     self._tick(steps, now)
@@ -1017,8 +1032,13 @@ class MockServer:
                 self._event("speedL", speed=d[:6], accel=d[6], count=self.speedl_count)
                 if self.first_speedl_t is None:
                     self.first_speedl_t = now
-        elif self._last_cmd != cmd:
-            self._event(COMMAND_NAMES.get(cmd, "command"), cmd=cmd)
+        else:
+            if cmd == 58:  # getActualToolFlangePose (the tool is the flange here)
+                self._set_out_doubles(robot.pose.tolist())
+            elif cmd == 26:  # getStepTime
+                self._set_out_doubles([self.period])
+            if self._last_cmd != cmd:
+                self._event(COMMAND_NAMES.get(cmd, "command"), cmd=cmd)
         self._last_cmd = cmd
 
     def _at_rest(self) -> bool:
