@@ -307,6 +307,7 @@ def _run(cfg: Config, robot: URBackend, sensor, out: Path, period: float, progre
             except BaseException as e:  # noqa: BLE001
                 robot.speed_stop()
                 error = error or f"retract: {e!r}"
+            robot.stop_script()
             rec.close()
 
     cols = read_csv(out / "trial.csv")

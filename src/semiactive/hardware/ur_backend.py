@@ -110,6 +110,7 @@ class URBackend:
         self._last_ts: float | None = None
         self._last_ts_change = 0.0
         self.watchdog_armed = False
+        self._script_stopped = False
 
     # -- lifecycle ------------------------------------------------------------------------------
     def connect(self) -> None:
@@ -169,16 +170,26 @@ class URBackend:
         self.watchdog_armed = ok
         return ok
 
+    def stop_script(self) -> bool:
+        """``stopScript()`` once (before the watchdog would end the program). Never raises."""
+        c = self.rtde_c
+        if c is None or self._script_stopped:
+            return False
+        self._script_stopped = True
+        try:
+            if c.isConnected():
+                c.stopScript()
+                return True
+        except RuntimeError:
+            pass
+        return False
+
     def close(self) -> None:
         """stopScript, then disconnect both interfaces. Idempotent, never raises."""
+        self.stop_script()
         c, self.rtde_c = self.rtde_c, None
         r, self.rtde_r = self.rtde_r, None
         if c is not None:
-            try:
-                if c.isConnected():
-                    c.stopScript()
-            except RuntimeError:
-                pass
             try:
                 c.disconnect()
             except RuntimeError:

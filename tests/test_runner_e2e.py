@@ -1,0 +1,130 @@
+"""End to end: the runner drives MockUR over real sockets through the real ur_rtde client.
+
+``ur_rtde`` holds the GIL in its blocking calls, so the Python mock and the client cannot share
+a process: the mock runs here (its ``events`` are inspected directly), the trial runs in a
+child process through :func:`semiactive.runner.run_trial`. Each test has its own 127.0.0.x.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("rtde_control")
+
+from semiactive import config  # noqa: E402
+from semiactive.mock.controller import MockUR  # noqa: E402
+from semiactive.recorder import read_csv  # noqa: E402
+from semiactive.runner import EXIT_REFUSED, run_trial  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+BALLOON = ROOT / "config" / "balloon.yaml"
+SHORT = ["trial.duration=1.5"]
+
+_CHILD = """
+import json, sys
+from semiactive import config
+from semiactive.runner import run_trial
+a = json.loads(sys.argv[1])
+cfg = config.from_dict(a["config"], "balloon")
+code, summary = run_trial(cfg, a["host"], a["out"], confirm=True, progress=False)
+if code == 2:
+    print(summary.get("error"), file=sys.stderr)
+sys.exit(code)
+"""
+
+
+def _cfg(extra=()):
+    return config.load(BALLOON, SHORT + list(extra))
+
+
+def _trial(cfg, host, out, timeout=40.0):
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT / "src") + os.pathsep + env.get("PYTHONPATH", "")
+    arg = json.dumps({"config": cfg.to_dict(), "host": host, "out": str(out)})
+    t0 = time.monotonic()
+    p = subprocess.run([sys.executable, "-c", _CHILD, arg], capture_output=True, text=True,
+                       timeout=timeout, env=env)
+    return p.returncode, p.stderr, time.monotonic() - t0
+
+
+def _summary(out):
+    return json.loads((Path(out) / "summary.json").read_text())
+
+
+def test_balloon_trial_completes(tmp_path):
+    cfg = _cfg()
+    with MockUR(cfg, host="127.0.0.150", sensor="udp") as mock:
+        code, err, _ = _trial(cfg, mock.host, tmp_path)
+        names = [e["event"] for e in mock.events]
+    assert code == 0, err
+    s = _summary(tmp_path)
+    assert s["mode"] == "run" and s["stop_reason"] == "completed"
+    fd = cfg.controller.force_setpoint
+    assert abs(s["final_force_N"] - fd) <= 0.05 * fd
+    assert s["contact_losses"] == 0
+    assert abs(s["k_e_estimate"] - cfg.environment.stiffness) <= 0.1 * cfg.environment.stiffness
+    assert s["loop"]["period_ms_p50"] == pytest.approx(10.0, abs=0.5)
+    assert s["controller_version"].startswith("3.15")
+    phases = set(read_csv(tmp_path / "trial.csv")["phase"].astype(int).tolist())
+    assert {0, 1, 2, 3, 4} <= phases
+    assert "setWatchdog" in names and "speedStop" in names and "stopScript" in names
+    trial = json.loads((tmp_path / "trial.json").read_text())
+    assert trial["config"]["controller"]["force_setpoint"] == fd
+    assert trial["versions"]["ur_rtde"]
+    assert trial["sensor"]["settings"]["interface"] == "udp-rdt"
+
+
+FAULTS = [
+    ("sensor-stall@1.6", "sensor_stale", True, "127.0.0.151"),
+    ("sensor-overload@1.6", None, True, "127.0.0.152"),
+    ("force-spike@1.6", "force_limit", True, "127.0.0.153"),
+    ("protective-stop@1.6", "protective_stop", False, "127.0.0.154"),
+    ("rtde-drop@1.6", "robot_disconnected", False, "127.0.0.155"),
+]
+
+
+@pytest.mark.parametrize("fault,reason,reachable,host", FAULTS,
+                         ids=[f[0].split("@")[0] for f in FAULTS])
+def test_fault_stops_trial(tmp_path, fault, reason, reachable, host):
+    cfg = _cfg()
+    with MockUR(cfg, host=host, faults=[fault], sensor="udp") as mock:
+        code, err, _ = _trial(cfg, host, tmp_path)
+        fired = mock.events_named("fault")
+        stops = mock.events_named("speedStop")
+    assert code == 1, err
+    s = _summary(tmp_path)
+    if reason is None:  # overload: the sensor flags its samples invalid or saturates
+        assert s["stop_reason"] in ("sensor_invalid", "force_limit")
+    else:
+        assert s["stop_reason"] == reason
+    assert fired, "fault never fired"
+    if reachable:
+        after = [e["t"] - fired[0]["t"] for e in stops if e["t"] >= fired[0]["t"]]
+        assert after and after[0] <= 0.060, f"speedStop {after[:1]} s after the fault"
+        assert not s["retracted"]
+
+
+def test_refuses_in_protective_stop(tmp_path):
+    cfg = _cfg()
+    with MockUR(cfg, host="127.0.0.156", sensor="udp") as mock:
+        mock.set_protective_stop(True)
+        code, err, _ = _trial(cfg, mock.host, tmp_path)
+        moved = mock.events_named("speedL")
+    assert code == EXIT_REFUSED
+    assert "protective stop" in err
+    assert not moved
+
+
+def test_unreachable_host_is_clear_and_fast(tmp_path):
+    t0 = time.monotonic()
+    code, summary = run_trial(_cfg(), "127.0.0.157", tmp_path, progress=False)
+    assert code == EXIT_REFUSED
+    assert "127.0.0.157" in summary["error"] and "cannot connect" in summary["error"]
+    assert time.monotonic() - t0 < 5.0
