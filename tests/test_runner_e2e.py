@@ -83,8 +83,10 @@ def test_balloon_trial_completes(tmp_path):
 
 FAULTS = [
     ("sensor-stall@1.6", "sensor_stale", True, "127.0.0.151"),
-    ("sensor-overload@1.6", None, True, "127.0.0.152"),
-    ("force-spike@1.6", "force_limit", True, "127.0.0.153"),
+    ("sensor-overload@1.6", "sensor_invalid", True, "127.0.0.152"),
+    # the mock's 500 N spike exceeds the 200 N sensor range: the samples arrive saturated with
+    # overload status (invalid), so the supervisor ends it as sensor_invalid within 3 samples
+    ("force-spike@1.6", "sensor_invalid", True, "127.0.0.153"),
     ("protective-stop@1.6", "protective_stop", False, "127.0.0.154"),
     ("rtde-drop@1.6", "robot_disconnected", False, "127.0.0.155"),
 ]
@@ -100,10 +102,7 @@ def test_fault_stops_trial(tmp_path, fault, reason, reachable, host):
         stops = mock.events_named("speedStop")
     assert code == 1, err
     s = _summary(tmp_path)
-    if reason is None:  # overload: the sensor flags its samples invalid or saturates
-        assert s["stop_reason"] in ("sensor_invalid", "force_limit")
-    else:
-        assert s["stop_reason"] == reason
+    assert s["stop_reason"] == reason
     assert fired, "fault never fired"
     if reachable:
         after = [e["t"] - fired[0]["t"] for e in stops if e["t"] >= fired[0]["t"]]

@@ -40,14 +40,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile", default="e-series", choices=("cb3", "e-series"))
     ap.add_argument("--control-hz", type=float, default=None,
                     help="speedL loop rate (default: the controller rate)")
-    ap.add_argument("--poll-us", type=float, default=200.0, help="timestamp poll period")
+    ap.add_argument("--poll-us", type=float, default=500.0, help="timestamp poll period")
+    ap.add_argument("--nice", type=int, default=0,
+                    help="niceness increment of the mock process (e.g. -5, needs privileges)")
     a = ap.parse_args(argv)
 
     import rtde_control
     import rtde_receive
 
     cfg = config.load(a.config, [f"robot.profile={a.profile}"])
-    with MockUR(cfg, host=a.host, sensor="none") as mock:
+    with MockUR(cfg, host=a.host, sensor="none", nice=a.nice or None) as mock:
         rate = mock.rate
         control_hz = a.control_hz or rate
         r = rtde_receive.RTDEReceiveInterface(a.host)

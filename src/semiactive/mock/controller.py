@@ -20,6 +20,7 @@ mock started (``t0``), advancing by exactly one period per tick.
 from __future__ import annotations
 
 import copy
+import gc
 import json
 import math
 import os
@@ -1352,9 +1353,17 @@ def _child_main(fd: int) -> int:
         kwargs = conn.recv()
     except (EOFError, OSError):
         return 1
+    nice = kwargs.pop("nice", None)
+    if nice:
+        try:
+            os.nice(int(nice))
+        except OSError:
+            pass
     events: queue.SimpleQueue = queue.SimpleQueue()
     try:
         server = MockServer(**kwargs, on_event=events.put)
+        gc.collect()
+        gc.freeze()  # no long full collections of the import-time objects in the stream
         server.start()
     except Exception as e:
         send(("error", f"{type(e).__name__}: {e}"))
@@ -1409,12 +1418,13 @@ class MockUR:
     reports them), ``truth`` (a snapshot copy of the :class:`WorkCell`; ``lock`` is kept
     for ``with mock.lock:`` readers), ``t0`` (monotonic time of tick 0; monotonic clocks
     agree across processes), ``period``, ``version``, ``profile``, ``sensor_port``, ``pid``.
+    ``nice``: added to the child's niceness (negative needs privileges; ignored if refused).
     ``stop()`` stops the child (which joins its threads and closes its sockets).
     """
 
     def __init__(self, cfg: Config, host: str = "127.0.0.1", faults: Iterable[str] = (),
                  events_path: str | None = None, sensor: str = "udp",
-                 *, startup_timeout: float = 30.0) -> None:
+                 *, startup_timeout: float = 30.0, nice: int | None = None) -> None:
         if sensor not in ("udp", "usb", "none"):
             raise ValueError(f"sensor must be udp, usb or none, got {sensor!r}")
         self.faults = list(faults)
@@ -1429,6 +1439,7 @@ class MockUR:
         self.period = float(cfg.robot_period())
         self.rate = 1.0 / self.period
         self.startup_timeout = startup_timeout
+        self.nice = nice
         self.lock = threading.RLock()
         self.events: list[dict] = []
         self.t0 = 0.0
@@ -1471,7 +1482,8 @@ class MockUR:
                                         daemon=True)
         self._reader.start()
         self._conn.send({"cfg": self.cfg, "host": self.host, "faults": self.faults,
-                         "events_path": self.events_path, "sensor": self.sensor_kind})
+                         "events_path": self.events_path, "sensor": self.sensor_kind,
+                         "nice": self.nice})
         try:
             msg = self._replies.get(timeout=self.startup_timeout)
         except queue.Empty:

@@ -1,0 +1,37 @@
+"""Loop timing against the mock UR controller (served from a child process).
+
+    python tools/bench_loop.py [--seconds 60] [--set trial.rate_hz=500 --set robot.profile=e-series]
+
+Runs one long balloon trial (``trial.duration`` = ``--seconds``) through ``ur_rtde`` and
+prints period p50/p99/max, overruns and pipeline step time p50/p99.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+
+from semiactive.runner import MockProcess, load_demo_config, run_trial
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--set", action="append", default=[], dest="sets")
+    ap.add_argument("--out", default=None)
+    a = ap.parse_args(argv)
+    cfg = load_demo_config([f"trial.duration={a.seconds}"] + a.sets)
+    out = a.out or tempfile.mkdtemp(prefix="bench_loop_")
+    with MockProcess(cfg) as mock:
+        code, summary = run_trial(cfg, mock.host, out, confirm=True, progress=False)
+    loop = summary.get("loop", {})
+    print(json.dumps({"profile": cfg.robot.profile, "rate_hz": cfg.trial.rate_hz,
+                      "stop_reason": summary.get("stop_reason"), "samples": summary.get("samples"),
+                      **loop, "out": out}, indent=2))
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
