@@ -1,6 +1,8 @@
 """Loop timing against the mock UR controller (served from a child process).
 
-    python tools/bench_loop.py [--seconds 60] [--set trial.rate_hz=500 --set robot.profile=e-series]
+    python tools/bench_loop.py [--seconds 60]        # CB3, 100 Hz
+    python tools/bench_loop.py --set trial.rate_hz=500 --set robot.profile=e-series \\
+        --set sensor.rate_hz=1000                    # e-Series, 500 Hz (sensor must keep up)
 
 Runs one long balloon trial (``trial.duration`` = ``--seconds``) through ``ur_rtde`` and
 prints period p50/p99/max, overruns and pipeline step time p50/p99.
