@@ -84,7 +84,6 @@ COMMAND_NAMES = {1: "moveJ", 2: "moveJ_IK", 3: "moveL", 4: "moveL_FK", 6: "force
                  25: "toolContact", 26: "getStepTime", 38: "getJointTorques",
                  58: "getActualToolFlangePose", 66: "directTorque", 255: "stopScript"}
 
-DEBUG_SCRIPT_DUMP = os.environ.get("SEMIACTIVE_MOCK_SCRIPT_DUMP")  # append raw 30003 bytes
 PROGRAM_STOP_DECEL = 3.0  # m/s^2: ramp when a program ends (stopScript, watchdog, dashboard)
 REST_SPEED = 1e-9  # m/s: "at rest" for blocking stops
 
@@ -166,7 +165,6 @@ class _Conn:
         self.program: list[bytes] | None = None
         self.program_name = ""
         self.program_bytes = 0
-        self.received = 0
 
 
 class _MoveL:
@@ -810,9 +808,6 @@ class MockServer:
         fields: dict[str, Any] = {"port": c.kind, "peer": c.peer, "reason": reason}
         if c.kind == "rtde":
             fields.update(inputs=c.inputs, malformed=c.malformed, dropped=c.dropped)
-        elif c.kind == "script":
-            fields.update(received=c.received, malformed=c.malformed,
-                          incomplete=c.program_name if c.program is not None else None)
         self._event("disconnect", **fields)
 
     def _drop_rtde(self) -> None:
@@ -1084,15 +1079,6 @@ class MockServer:
                 self._async_progress(0)
                 return True
             return lambda: self._motion is None
-        o = self.off_int
-        if cmd in (36, 37, 60):  # within safety limits / IK has a solution: yes
-            self._set_out_int(o + 1, 1)
-        elif cmd == 47:  # isSteady
-            self._set_out_int(o + 1, 1 if self._at_rest() else 0)
-        elif cmd == 43:  # getForwardKinematics (current TCP)
-            self._set_out_doubles(robot.pose.tolist())
-        elif cmd == 46:  # getInverseKinematics: the home configuration
-            self._set_out_doubles(UR10_HOME_Q)
         self._event(name, cmd=cmd)
         return True
 
@@ -1133,10 +1119,6 @@ class MockServer:
 
     # ------------------------------------------------------------------ script port
     def _script_data(self, c: _Conn, data: bytes) -> None:
-        c.received += len(data)
-        if DEBUG_SCRIPT_DUMP:
-            with open(DEBUG_SCRIPT_DUMP, "ab") as f:
-                f.write(data)
         c.inbuf += data
         while True:
             nl = c.inbuf.find(b"\n")
