@@ -23,6 +23,7 @@ sys.path.insert(0, str(ROOT / "src"))
 
 from semiactive import config  # noqa: E402
 from semiactive.mock.controller import MockUR  # noqa: E402
+from semiactive.mock.rawclient import RawRtdeClient  # noqa: E402
 
 
 def pct(xs: list[float], p: float) -> float:
@@ -41,6 +42,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--control-hz", type=float, default=None,
                     help="speedL loop rate (default: the controller rate)")
     ap.add_argument("--poll-us", type=float, default=500.0, help="timestamp poll period")
+    ap.add_argument("--no-raw", dest="raw", action="store_false",
+                    help="no extra raw-socket client counting every data package")
     ap.add_argument("--nice", type=int, default=0,
                     help="niceness increment of the mock process (e.g. -5, needs privileges)")
     a = ap.parse_args(argv)
@@ -67,7 +70,22 @@ def main(argv: list[str] | None = None) -> int:
                     last = ts
                 time.sleep(dt)
 
+        raw_stamps: list[float] = []
+        raw = RawRtdeClient(a.host) if a.raw else None
+
+        def raw_read() -> None:  # every data package a plain socket client gets
+            assert raw is not None
+            raw.handshake(["timestamp"], rate)
+            try:
+                while not stop.is_set():
+                    raw_stamps.append(raw.read_data()[0])
+            except OSError:
+                pass
+
         poller = threading.Thread(target=poll, daemon=True)
+        raw_thread = threading.Thread(target=raw_read, daemon=True)
+        if raw is not None:
+            raw_thread.start()
         call: list[float] = []
         failures = 0
         time.sleep(0.2)
@@ -85,6 +103,9 @@ def main(argv: list[str] | None = None) -> int:
             c.waitPeriod(t_start)
         stop.set()
         poller.join()
+        if raw is not None:
+            raw_thread.join(timeout=1.0)
+            raw.close()
         wall = time.monotonic() - wall0
         cpu = mock.cpu_time() - cpu0
         own = time.process_time() - own0
@@ -110,6 +131,13 @@ def main(argv: list[str] | None = None) -> int:
           f"({100.0 * len(stamps) / max(1, expected):.2f} %), timestamp steps skipped "
           f"{missing}, max step {max(gaps) * 1e3 if gaps else math.nan:.1f} ms")
     print(f"  per second: {len(stamps) / wall:.1f} seen vs {rate:g} expected")
+    if raw_stamps:
+        rs = raw_stamps[int(0.2 * rate):]  # from about when the loop started
+        rexp = round((rs[-1] - rs[0]) / period) + 1
+        rgaps = [b - a for a, b in zip(rs, rs[1:], strict=False)]
+        print(f"raw socket client: {len(rs)} / {rexp} data packages "
+              f"({100.0 * len(rs) / max(1, rexp):.2f} %), timestamp steps > 1 period: "
+              f"{sum(g > 1.5 * period for g in rgaps)}")
     print(f"state age at client: p50 {pct(ages, 50) * 1e3:.2f} ms, p99 {pct(ages, 99) * 1e3:.2f}"
           f" ms, max {max(ages) * 1e3:.2f} ms (poll period {a.poll_us:g} us included)")
     print(f"speedL call: p50 {pct(call, 50) * 1e6:.0f} us, p99 {pct(call, 99) * 1e6:.0f} us, "

@@ -7,10 +7,18 @@ the RTDE watchdog) and advances one shared :class:`~semiactive.world.WorkCell` a
 controller rate (CB3 125 Hz, e-Series 500 Hz). Optionally serves the OptoForce sensor
 (:mod:`semiactive.mock.sensor`) fed by the same work cell, and injects faults.
 
-Everything runs in one I/O thread: a ``select`` loop over non-blocking sockets that sleeps
-to the next tick deadline (monotonic, absolute) and runs the tick when it is due, so the
-RTDE streams are never held up by a slow or hostile client (a client that does not read
-loses data packages, never the others). Facts the emulation follows are in
+* :class:`MockServer` is the controller itself, served by one thread of the calling process.
+  Do not construct ``ur_rtde`` interfaces in a process that serves a MockServer: their
+  constructors hold the GIL while they block on the handshake, so the server thread cannot
+  answer and both hang.
+* :class:`MockUR` is what clients use: the same server in a child interpreter, with an
+  in-process API (events, truth snapshots, drills).
+* :func:`run_mock` serves a MockServer until SIGINT/SIGTERM (``semiactive mock``).
+
+One I/O thread per server: a ``select`` loop over non-blocking sockets that sleeps to the
+next tick deadline (monotonic, absolute) and runs the tick when it is due, so the RTDE
+streams are never held up by a slow or hostile client (a client that does not read loses
+data packages, never the others). Facts the emulation follows are in
 ``/work/shared/docs/ur-controller-emulation.md``.
 
 Times in events are ``time.monotonic()``; the RTDE ``timestamp`` is seconds since the
@@ -82,6 +90,8 @@ COMMAND_NAMES = {1: "moveJ", 2: "moveJ_IK", 3: "moveL", 4: "moveL_FK", 6: "force
                  17: "setPayload", 18: "teachMode", 19: "endTeachMode", 24: "servoL",
                  33: "stopL", 34: "stopJ", 35: "setWatchdog", 41: "jogStart", 42: "jogStop",
                  25: "toolContact", 26: "getStepTime", 38: "getJointTorques",
+                 36: "isPoseWithinSafetyLimits", 37: "isJointsWithinSafetyLimits",
+                 43: "getForwardKinematics", 46: "getInverseKinematics", 47: "isSteady",
                  58: "getActualToolFlangePose", 66: "directTorque", 255: "stopScript"}
 
 PROGRAM_STOP_DECEL = 3.0  # m/s^2: ramp when a program ends (stopScript, watchdog, dashboard)
@@ -265,6 +275,7 @@ class MockServer:
         self.tick_count = 0
         self.max_late = 0.0  # s, worst tick lateness
         self.late_ticks = 0  # ticks more than one period late
+        self._tick_error_t = -math.inf
         self.t0 = 0.0
         self.in_int = [0] * 48
         self.in_double = [0.0] * 48
@@ -407,8 +418,8 @@ class MockServer:
         self._wake()
 
     # ------------------------------------------------------------------ events
-    def _event(self, event: str, /, **fields: Any) -> dict:
-        rec = {"t": time.monotonic(), "event": event, **fields}
+    def _event(self, event: str, /, _at: float | None = None, **fields: Any) -> dict:
+        rec = {"t": time.monotonic() if _at is None else _at, "event": event, **fields}
         with self._ev_lock:
             self.events.append(rec)
             if self._ev_file is not None:
@@ -422,12 +433,14 @@ class MockServer:
         with self._ev_lock:
             return [e for e in self.events if e["event"] == name]
 
-    def wait_event(self, name: str, timeout: float = 5.0, after: float = 0.0) -> dict | None:
-        """The first event ``name`` with ``t >= after``, waiting up to ``timeout`` s."""
+    def wait_event(self, name: str, timeout: float = 5.0, after: float = 0.0,
+                   **match: Any) -> dict | None:
+        """The first event ``name`` with ``t >= after`` and the fields in ``match``, waiting
+        up to ``timeout`` s."""
         deadline = time.monotonic() + timeout
         while True:
             for e in self.events_named(name):
-                if e["t"] >= after:
+                if e["t"] >= after and all(e.get(k) == v for k, v in match.items()):
                     return e
             if time.monotonic() >= deadline:
                 return None
@@ -644,7 +657,12 @@ class MockServer:
                     late = int(lateness / period)
                     steps = 1 if late < 1 else (late + 1 if late > 5 else 1)
                     next_tick += steps * period
-                    self._tick(steps, now)
+                    try:
+                        self._tick(steps, now)
+                    except Exception as e:  # keep streaming; report the bug once a second
+                        if now - self._tick_error_t > 1.0:
+                            self._tick_error_t = now
+                            self._event("error", where="tick", error=repr(e))
                     continue
                 if self._requests:
                     with self.lock:
@@ -758,6 +776,10 @@ class MockServer:
         except rp.ProtocolError as e:
             self.malformed += 1
             self._close(c, f"protocol error: {e}")
+        except Exception as e:  # a bug met by odd input: lose the connection, not the server
+            self.malformed += 1
+            self._event("error", peer=c.peer, port=c.kind, error=repr(e))
+            self._close(c, f"internal error: {e!r}")
 
     def _send(self, c: _Conn, data: bytes, droppable: bool = False) -> None:
         if c.closed:
@@ -1030,7 +1052,8 @@ class MockServer:
                 self._cancel_motion()
                 robot.speed_l(np.array(d[:6]), d[6])
             if self._last_cmd != CMD_SPEEDL:
-                self._event("speedL", speed=d[:6], accel=d[6], count=self.speedl_count)
+                self._event("speedL", _at=now, speed=d[:6], accel=d[6],
+                            count=self.speedl_count)
                 if self.first_speedl_t is None:
                     self.first_speedl_t = now
         else:
@@ -1079,6 +1102,15 @@ class MockServer:
                 self._async_progress(0)
                 return True
             return lambda: self._motion is None
+        o = self.off_int
+        if cmd in (36, 37, 60):  # within safety limits / IK has a solution: yes
+            self._set_out_int(o + 1, 1)
+        elif cmd == 47:  # isSteady
+            self._set_out_int(o + 1, 1 if self._at_rest() else 0)
+        elif cmd == 43:  # getForwardKinematics (current TCP)
+            self._set_out_doubles(robot.pose.tolist())
+        elif cmd == 46:  # getInverseKinematics: the home configuration
+            self._set_out_doubles(UR10_HOME_Q)
         self._event(name, cmd=cmd)
         return True
 
@@ -1167,6 +1199,9 @@ class MockServer:
                 return
             line = bytes(c.inbuf[:nl]).decode("latin-1").strip("\r\x00 ")
             del c.inbuf[:nl + 1]
+            c.inputs += 1
+            if c.inputs <= 50:
+                self._event("dashboard", peer=c.peer, cmd=line[:80])
             reply = self._dashboard_reply(line)
             if reply is None:
                 self._send(c, b"Disconnected\n")
@@ -1184,14 +1219,12 @@ class MockServer:
                 return None
             if low == "stop":
                 if self.program_running or self.runtime_state == PAUSED:
-                    self._event("dashboard_stop")
                     self._stop_program()
                 return "Stopped"
             if low == "play":
                 if self.runtime_state == PAUSED and not self.protective_stopped:
                     self.runtime_state = PLAYING
                     self.program_running = True
-                    self._event("dashboard_play")
                     return "Starting program"
                 return "Failed to execute: play"
             if low == "pause":
@@ -1334,6 +1367,7 @@ _SERVER_OPS = {
     "set_sensor": lambda s, stall, overload: s.set_sensor(stall, overload),
     "last_script": lambda s: s.last_script,
     "cpu": lambda s: time.process_time(),
+    "ping": lambda s: None,
 }
 
 
@@ -1359,9 +1393,10 @@ def _child_main(fd: int) -> int:
             os.nice(int(nice))
         except OSError:
             pass
-    events: queue.SimpleQueue = queue.SimpleQueue()
+    # events and replies share one FIFO, so a reply follows every event emitted before it
+    out: queue.SimpleQueue = queue.SimpleQueue()
     try:
-        server = MockServer(**kwargs, on_event=events.put)
+        server = MockServer(**kwargs, on_event=lambda rec: out.put(("event", rec)))
         gc.collect()
         gc.freeze()  # no long full collections of the import-time objects in the stream
         server.start()
@@ -1371,24 +1406,24 @@ def _child_main(fd: int) -> int:
 
     def forward() -> None:  # the I/O thread never blocks on the parent
         while True:
-            rec = events.get()
-            if rec is None:
+            msg = out.get()
+            if msg is None:
                 return
             try:
-                send(("event", rec))
+                send(msg)
             except OSError:
                 return
 
     fwd = threading.Thread(target=forward, name="mock-ur-events", daemon=True)
     fwd.start()
-    send(("ready", {"t0": server.t0, "period": server.period, "version": server.version,
-                    "sensor_port": server.sensor_port, "sensor": server.sensor_kind,
-                    "pid": os.getpid()}))
+    out.put(("ready", {"t0": server.t0, "period": server.period, "version": server.version,
+                       "sensor_port": server.sensor_port, "sensor": server.sensor_kind,
+                       "pid": os.getpid()}))
     try:
         while True:
             try:
-                op, args = conn.recv()
-            except (EOFError, OSError):
+                rid, op, args = conn.recv()
+            except (EOFError, OSError, ValueError, TypeError):
                 break
             if op == "stop":
                 break
@@ -1396,15 +1431,12 @@ def _child_main(fd: int) -> int:
                 result: tuple = ("ok", _SERVER_OPS[op](server, *args))
             except Exception as e:
                 result = ("err", f"{type(e).__name__}: {e}")
-            send(("reply", result))
+            out.put(("reply", rid, result))
     finally:
         server.stop()
-        events.put(None)
+        out.put(("stopped",))
+        out.put(None)
         fwd.join(timeout=2.0)
-        try:
-            send(("stopped",))
-        except OSError:
-            pass
     return 0
 
 
@@ -1451,6 +1483,7 @@ class MockUR:
         self._reader: threading.Thread | None = None
         self._replies: queue.SimpleQueue = queue.SimpleQueue()
         self._call_lock = threading.Lock()
+        self._rid = 0
 
     def __enter__(self) -> MockUR:
         self.start()
@@ -1512,7 +1545,7 @@ class MockUR:
                 with self._ev_lock:
                     self.events.append(msg[1])
             elif msg[0] == "reply":
-                self._replies.put(msg[1])
+                self._replies.put((msg[1], msg[2]))
             else:  # ready / error / stopped
                 self._replies.put(msg)
 
@@ -1523,7 +1556,7 @@ class MockUR:
             return
         with self._call_lock:
             try:
-                self._conn.send(("stop", ()))
+                self._conn.send((0, "stop", ()))
                 deadline = time.monotonic() + 5.0
                 while time.monotonic() < deadline:
                     msg = self._replies.get(timeout=max(0.01, deadline - time.monotonic()))
@@ -1552,11 +1585,23 @@ class MockUR:
         with self._call_lock:
             if self._proc is None or self._conn is None:
                 raise RuntimeError("mock UR is not running")
-            self._conn.send((op, args))
+            self._rid += 1
+            rid = self._rid
             try:
-                status, value = self._replies.get(timeout=timeout)
-            except queue.Empty:
-                raise RuntimeError(f"mock UR did not answer {op!r}") from None
+                self._conn.send((rid, op, args))
+            except OSError as e:
+                raise RuntimeError(f"mock UR is gone: {e}") from None
+            deadline = time.monotonic() + timeout
+            while True:
+                try:
+                    msg = self._replies.get(timeout=max(0.0, deadline - time.monotonic()))
+                except queue.Empty:
+                    raise RuntimeError(f"mock UR did not answer {op!r}") from None
+                if msg[0] == rid:
+                    status, value = msg[1]
+                    break
+                if msg[0] == "error":
+                    raise RuntimeError(f"mock UR {op!r}: {msg[1]}")
         if status != "ok":
             raise RuntimeError(f"mock UR {op!r}: {value}")
         return value
@@ -1635,16 +1680,28 @@ class MockUR:
         self._call("set_sensor", stall, overload)
 
     # --- events
+    def sync_events(self) -> None:
+        """Wait until every event the mock emitted so far is in ``events``."""
+        if self._proc is not None:
+            self._call("ping")
+
     def events_named(self, name: str) -> list[dict]:
+        """Events called ``name`` (synchronised with the mock first)."""
+        try:
+            self.sync_events()
+        except RuntimeError:
+            pass
         with self._ev_lock:
             return [e for e in self.events if e["event"] == name]
 
-    def wait_event(self, name: str, timeout: float = 5.0, after: float = 0.0) -> dict | None:
-        """The first event ``name`` with ``t >= after``, waiting up to ``timeout`` s."""
+    def wait_event(self, name: str, timeout: float = 5.0, after: float = 0.0,
+                   **match: Any) -> dict | None:
+        """The first event ``name`` with ``t >= after`` and the fields in ``match``, waiting
+        up to ``timeout`` s."""
         deadline = time.monotonic() + timeout
         while True:
             for e in self.events_named(name):
-                if e["t"] >= after:
+                if e["t"] >= after and all(e.get(k) == v for k, v in match.items()):
                     return e
             if time.monotonic() >= deadline:
                 return None

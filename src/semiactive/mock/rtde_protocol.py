@@ -209,7 +209,12 @@ def encode_version_reply(version: Sequence[int]) -> bytes:
 
 
 def encode_setup_reply(msg_type: int, recipe_id: int, types: Iterable[str]) -> bytes:
-    return pack_message(msg_type, bytes([recipe_id & 0xFF]) + ",".join(types).encode("ascii"))
+    """Recipe id + CSV of types; a list too long for one message is cut to fit."""
+    body = ",".join(types).encode("ascii")
+    room = MAX_MESSAGE - HEADER_SIZE - 1
+    if len(body) > room:
+        body = body[:body.rfind(b",", 0, room + 1)]
+    return pack_message(msg_type, bytes([recipe_id & 0xFF]) + body)
 
 
 def encode_start_reply(msg_type: int, ok: bool) -> bytes:

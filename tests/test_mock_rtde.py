@@ -1,0 +1,211 @@
+"""The mock UR controller driven by the real, unmodified ur_rtde client over loopback."""
+
+from __future__ import annotations
+
+import contextlib
+import re
+import socket
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from semiactive import config
+from semiactive.mock.controller import PLAYING, STOPPED, MockUR
+from semiactive.mock.rawclient import RawRdtClient, wait_until
+
+rtde_control = pytest.importorskip("rtde_control")
+rtde_receive = pytest.importorskip("rtde_receive")
+
+ROOT = Path(__file__).resolve().parents[1]
+CFG = ROOT / "config" / "balloon.yaml"
+HOST_CB3 = "127.0.0.71"
+HOST_E = "127.0.0.72"
+HOST_CONTACT = "127.0.0.73"
+
+
+def _sensor_available() -> bool:
+    try:
+        from semiactive.mock import sensor  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+@contextlib.contextmanager
+def control(host, frequency, *flags):
+    """An RTDEControlInterface that is always disconnected (before the mock stops: a
+    control interface that loses its controller enters a reconnect loop)."""
+    c = rtde_control.RTDEControlInterface(host, frequency, *flags)
+    try:
+        yield c
+    finally:
+        c.disconnect()
+
+
+@contextlib.contextmanager
+def receive(host, **kw):
+    r = rtde_receive.RTDEReceiveInterface(host, **kw)
+    try:
+        yield r
+    finally:
+        r.disconnect()
+
+
+def speedl_for(c, v, seconds, accel=1.0):
+    """speedL ``v`` at the control interface's rate for ``seconds``; returns the time of
+    the last call."""
+    end = time.monotonic() + seconds
+    last = time.monotonic()
+    while time.monotonic() < end:
+        t = c.initPeriod()
+        assert c.speedL(list(v), accel, 0.0)
+        last = time.monotonic()
+        c.waitPeriod(t)
+    return last
+
+
+def test_cb3_receive_control_speedl_watchdog_reconnect():
+    cfg = config.load(CFG)
+    with MockUR(cfg, host=HOST_CB3, sensor="none") as mock, receive(HOST_CB3) as r:
+        pose = r.getActualTCPPose()
+        assert pose == pytest.approx([-0.1, -0.5, 0.3, 0.0, np.pi, 0.0])
+        assert r.getActualTCPSpeed() == [0.0] * 6
+        assert r.getRobotMode() == 7 and r.getSafetyMode() == 1
+        assert r.getRuntimeState() == STOPPED
+        assert r.getSpeedScaling() == 1.0
+        ts0, m0 = r.getTimestamp(), mock.clock()
+        time.sleep(0.2)
+        ts1, m1 = r.getTimestamp(), mock.clock()
+        assert ts1 - ts0 == pytest.approx(m1 - m0, abs=0.03)
+        assert ts1 / 0.008 == pytest.approx(round(ts1 / 0.008), abs=1e-6)
+
+        with control(HOST_CB3, 100.0) as c:
+            assert r.getRuntimeState() == PLAYING and c.isProgramRunning()
+            assert mock.events_named("script")[0]["int_offset"] == 0
+
+            # speedL: the TCP moves at the commanded speed (parallel to the surface)
+            v = [0.02, -0.01, 0.0, 0.0, 0.0, 0.0]
+            speedl_for(c, v, 0.15)
+            p0, t0 = np.array(r.getActualTCPPose()), r.getTimestamp()
+            speedl_for(c, v, 0.4)
+            p1, t1 = np.array(r.getActualTCPPose()), r.getTimestamp()
+            measured = (p1[:3] - p0[:3]) / (t1 - t0)
+            assert measured == pytest.approx(v[:3], rel=0.02, abs=1e-5)
+            assert r.getActualTCPSpeed() == pytest.approx(v)
+            assert r.getTargetTCPSpeed() == pytest.approx(v)
+
+            # speedStop decelerates to rest; the call returns once stopped
+            t_stop = time.monotonic()
+            assert c.speedStop(2.0)
+            assert time.monotonic() - t_stop < 0.5
+            assert wait_until(lambda: max(map(abs, r.getActualTCPSpeed())) == 0.0, 0.2)
+            assert mock.events_named("speedStop")[-1]["deceleration"] == 2.0
+            runs = mock.events_named("speedL")
+            assert len(runs) == 1  # one run of speedL, logged once
+            assert runs[0]["speed"] == pytest.approx(v) and runs[0]["count"] == 1
+            assert mock.speedl_count > 40
+
+            # watchdog: the program stops when commands cease for 1/f
+            assert c.setWatchdog(20.0)
+            last = speedl_for(c, [0.0, 0.01, 0.0, 0.0, 0.0, 0.0], 0.2)
+            ev = mock.wait_event("watchdog", timeout=1.0)
+            assert ev is not None
+            assert 0.04 <= ev["t"] - last <= 0.2
+            assert wait_until(lambda: r.getRuntimeState() == STOPPED, 0.5)
+            assert wait_until(lambda: max(map(abs, r.getActualTCPSpeed())) == 0.0, 0.5)
+            assert not c.speedL([0.0, 0.01, 0.0, 0.0, 0.0, 0.0], 1.0, 0.0)
+
+        # a second control connection after a disconnect works
+        with control(HOST_CB3, 100.0) as c2:
+            assert r.getRuntimeState() == PLAYING
+            speedl_for(c2, [0.0, 0.0, 0.005, 0.0, 0.0, 0.0], 0.1)
+            assert r.getTargetTCPSpeed()[2] == pytest.approx(0.005)
+        # c2 left its program running with the last speedL held (no watchdog)
+        assert r.getRuntimeState() == PLAYING
+        assert r.getTargetTCPSpeed()[2] == pytest.approx(0.005)
+        # ... a third one stops that program (stopScript, dashboard stop) and re-uploads
+        with control(HOST_CB3, 100.0) as c3:
+            assert mock.events_named("stopScript")
+            assert "stop" in [e["cmd"] for e in mock.events_named("dashboard")]
+            assert len(mock.events_named("script")) == 3
+            assert c3.speedStop(3.0)
+            assert c3.isSteady()
+
+
+def test_eseries_profile_dashboard_and_upper_registers():
+    cfg = config.load(CFG, ["robot.profile=e-series"])
+    with MockUR(cfg, host=HOST_E, sensor="none") as mock:
+        assert mock.version[0] == 5 and mock.period == 0.002
+        # dashboard, raw
+        with socket.create_connection((HOST_E, 29999), timeout=2.0) as d:
+            f = d.makefile("rwb", buffering=0)
+            assert f.readline().endswith(b"\n")
+
+            def ask(line: str) -> str:
+                d.sendall(line.encode() + b"\n")
+                return f.readline().decode().rstrip("\n")
+
+            assert re.search(r"\d+\.\d+\.\d+\.\d+", ask("PolyscopeVersion"))
+            assert ask("get serial number").isdigit()
+            assert "true" in ask("is in remote control")
+            assert ask("stop") == "Stopped"
+            assert ask("get robot model") == "UR10"
+            assert ask("\x01\x02 nonsense").startswith("could not understand")
+            assert ask("").startswith("could not understand")
+
+        F = rtde_control.RTDEControlInterface
+        with control(HOST_E, 500.0, F.FLAG_UPLOAD_SCRIPT | F.FLAG_UPPER_RANGE_REGISTERS) as c, \
+                receive(HOST_E, use_upper_range_registers=True) as r:
+            assert mock.status()["int_offset"] == 24
+            stamps = set()
+            end = time.monotonic() + 0.1
+            while time.monotonic() < end:
+                stamps.add(r.getTimestamp())
+                time.sleep(0.0005)
+            steps = np.diff(sorted(stamps))
+            assert len(stamps) > 25 and np.allclose(steps / 0.002, np.round(steps / 0.002))
+            assert np.min(steps) == pytest.approx(0.002)
+            v = [0.0, 0.01, 0.0, 0.0, 0.0, 0.0]
+            speedl_for(c, v, 0.05)
+            assert wait_until(lambda: r.getActualTCPSpeed() == pytest.approx(v), 0.2)
+            assert c.speedStop(2.0)
+            assert r.getActualTCPForce() == [0.0] * 6  # e-Series: the contact wrench, free
+            c.stopScript()
+            assert wait_until(lambda: r.getRuntimeState() == STOPPED, 0.2)
+
+
+def test_contact_stiffness_at_truth_rtde_and_sensor():
+    cfg = config.load(CFG)
+    k = cfg.environment.stiffness
+    with MockUR(cfg, host=HOST_CONTACT, sensor="udp") as mock, \
+            control(HOST_CONTACT, 100.0) as c, receive(HOST_CONTACT) as r:
+        # approach at 5 cm/s, stop ~1 cm inside the surface (start 3 cm above)
+        end = time.monotonic() + 5.0
+        while mock.penetration() < 0.01 and time.monotonic() < end:
+            t = c.initPeriod()
+            c.speedL([0.0, 0.0, -0.05, 0.0, 0.0, 0.0], 1.0, 0.0)
+            c.waitPeriod(t)
+        assert c.speedStop(5.0)
+        truth = mock.truth
+        x, xdot = truth.penetration()
+        assert xdot == 0.0 and 0.009 < x < 0.014
+        force = truth.contact_force()
+        assert force / x == pytest.approx(k, rel=1e-6)
+        assert mock.contact_force() == pytest.approx(force)
+        # RTDE actual_TCP_force (CB3: estimated, a few N of error), base frame
+        assert wait_until(lambda: r.getActualTCPForce()[2] == pytest.approx(force, abs=4.0))
+        if _sensor_available():
+            rot = np.array(cfg.sensor.rotation)
+            expect = rot.T @ (-force * np.array(cfg.robot.axis))
+            s = RawRdtClient(HOST_CONTACT, mock.sensor_port)
+            try:
+                s.start()
+                recs = s.records(20)
+            finally:
+                s.close()
+            mean = np.mean([rec[3][:3] for rec in recs], axis=0)
+            assert all(rec[2] == 0 for rec in recs)
+            assert mean == pytest.approx(expect, abs=0.1)
+            assert np.linalg.norm(mean) / x == pytest.approx(k, rel=0.02)
