@@ -55,6 +55,15 @@ def test_plate_settles_with_both_published_controllers():
         assert abs(m["final_force_N"] - 50.0) <= 0.5
 
 
+def test_hunt_crossley_balloon_learns_the_secant_stiffness():
+    cfg, res, m = run("balloon_hunt_crossley")
+    assert res.stop_reason == "completed"
+    assert abs(m["final_force_N"] - 10.0) <= 0.2
+    secant = res.truth["stiffness"]          # F_d / x(F_d) of the true wall
+    assert abs(secant - 500.0) < 1.0
+    assert abs(m["k_e_estimate"] - secant) <= 0.1 * secant
+
+
 def test_paper_plant_reaches_setpoint_and_learns():
     cfg, res, m = run("paper_sim", ["trial.duration=0.3"])
     assert res.stop_reason == "completed"

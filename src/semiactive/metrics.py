@@ -24,6 +24,18 @@ def percentiles(values, qs=(50, 99)) -> list[float | None]:
     return [float(np.percentile(arr, q)) for q in qs]
 
 
+def settling_time(t: np.ndarray, force: np.ndarray, force_setpoint: float) -> float | None:
+    """Time [s] from ``t[0]`` until the force last re-enters the +/-5 % band for good
+    (None if it is outside the band at the end)."""
+    outside = np.abs(force - force_setpoint) > BAND * force_setpoint
+    if outside[-1]:
+        return None
+    last_out = np.nonzero(outside)[0]
+    if last_out.size == 0:
+        return 0.0
+    return float(t[last_out[-1] + 1] - t[0])
+
+
 def trial_metrics(cols: dict[str, np.ndarray], force_setpoint: float) -> dict:
     """contact_time_s, peak_force_N, overshoot_pct, settling_time_s, contact_losses,
     final_force_N, k_e_estimate, b_e_estimate, samples."""
@@ -46,11 +58,7 @@ def trial_metrics(cols: dict[str, np.ndarray], force_setpoint: float) -> dict:
     peak = float(np.nanmax(f))
     out["peak_force_N"] = peak
     out["overshoot_pct"] = max(0.0, (peak - force_setpoint) / force_setpoint * 100.0)
-    outside = np.abs(f - force_setpoint) > BAND * force_setpoint
-    if not outside[-1]:
-        last_out = np.nonzero(outside)[0]
-        out["settling_time_s"] = 0.0 if last_out.size == 0 else float(th[last_out[-1] + 1] - t_c) \
-            if last_out[-1] + 1 < th.size else None
+    out["settling_time_s"] = settling_time(th, f, force_setpoint)
     c = contact[idx]
     out["contact_losses"] = int(np.sum(c[:-1] & ~c[1:]))
     last = th >= th[-1] - 0.5

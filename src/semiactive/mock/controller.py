@@ -202,7 +202,27 @@ class _MoveL:
         return False
 
 
-class MockServer:
+class _WaitsForEvents:
+    """``wait_event`` on top of a class's ``events_named``."""
+
+    def events_named(self, name: str) -> list[dict]:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def wait_event(self, name: str, timeout: float = 5.0, after: float = 0.0,
+                   **match: Any) -> dict | None:
+        """The first event ``name`` with ``t >= after`` and the fields in ``match``, waiting
+        up to ``timeout`` s."""
+        deadline = time.monotonic() + timeout
+        while True:
+            for e in self.events_named(name):
+                if e["t"] >= after and all(e.get(k) == v for k, v in match.items()):
+                    return e
+            if time.monotonic() >= deadline:
+                return None
+            time.sleep(0.002)
+
+
+class MockServer(_WaitsForEvents):
     """The mock controller. Context manager; :meth:`start` binds and spawns, :meth:`stop`
     joins every thread and closes every socket.
 
@@ -432,19 +452,6 @@ class MockServer:
     def events_named(self, name: str) -> list[dict]:
         with self._ev_lock:
             return [e for e in self.events if e["event"] == name]
-
-    def wait_event(self, name: str, timeout: float = 5.0, after: float = 0.0,
-                   **match: Any) -> dict | None:
-        """The first event ``name`` with ``t >= after`` and the fields in ``match``, waiting
-        up to ``timeout`` s."""
-        deadline = time.monotonic() + timeout
-        while True:
-            for e in self.events_named(name):
-                if e["t"] >= after and all(e.get(k) == v for k, v in match.items()):
-                    return e
-            if time.monotonic() >= deadline:
-                return None
-            time.sleep(0.002)
 
     # ------------------------------------------------------------------ public helpers
     def clock(self) -> float:
@@ -1440,7 +1447,7 @@ def _child_main(fd: int) -> int:
     return 0
 
 
-class MockUR:
+class MockUR(_WaitsForEvents):
     """The mock UR10 controller, served by a child process; context manager.
 
     ``ur_rtde``'s constructors hold the Python GIL while they block on the handshake, so a
@@ -1693,19 +1700,6 @@ class MockUR:
             pass
         with self._ev_lock:
             return [e for e in self.events if e["event"] == name]
-
-    def wait_event(self, name: str, timeout: float = 5.0, after: float = 0.0,
-                   **match: Any) -> dict | None:
-        """The first event ``name`` with ``t >= after`` and the fields in ``match``, waiting
-        up to ``timeout`` s."""
-        deadline = time.monotonic() + timeout
-        while True:
-            for e in self.events_named(name):
-                if e["t"] >= after and all(e.get(k) == v for k, v in match.items()):
-                    return e
-            if time.monotonic() >= deadline:
-                return None
-            time.sleep(0.002)
 
 
 def run_mock(cfg: Config, host: str = "127.0.0.1", faults: Iterable[str] = (),
