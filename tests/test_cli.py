@@ -56,3 +56,14 @@ def test_bad_input_is_one_line_and_exit_2(argv):
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+
+
+def test_overlay_file_applies_before_set(tmp_path, capsys):
+    ov = tmp_path / "overlay.yaml"
+    ov.write_text("controller:\n  lambda: 0.0\n  bf: 500.0\n")
+    out = tmp_path / "t"
+    assert main(["simulate", "config/balloon.yaml", "--overlay", str(ov), "--set",
+                 "controller.bf=400", "--out", str(out), "--no-plot",
+                 "--set", "trial.duration=1"]) == 0
+    cfg = json.loads((out / "trial.json").read_text())["config"]["controller"]
+    assert cfg["lambda"] == 0.0 and cfg["bf"] == 400.0

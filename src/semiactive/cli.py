@@ -1,4 +1,4 @@
-"""Command line: ``semiactive demo|simulate|run|mock|check|plot|report|learn`` (thin).
+"""Command line: ``semiactive demo|simulate|run|mock|check|plot|report|tune|learn`` (thin).
 
 Exit codes (docs/interfaces.md): 0 success; 1 trial stopped by the supervisor or a fault;
 2 bad usage or invalid configuration (one line on stderr, no traceback); 3 ``check`` found
@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .config import Config, ConfigError, load
+from .config import Config, ConfigError, load, overlay_overrides
 
 EXIT_OK, EXIT_STOPPED, EXIT_USAGE, EXIT_UNSTABLE = 0, 1, 2, 3
 
@@ -28,7 +28,10 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _load(args) -> Config:
-    return load(args.config, getattr(args, "set", None) or [])
+    overrides: list[str] = []
+    for path in getattr(args, "overlay", None) or []:
+        overrides += overlay_overrides(path)
+    return load(args.config, overrides + (getattr(args, "set", None) or []))
 
 
 def _versions() -> dict:
@@ -107,28 +110,22 @@ def cmd_plot(args) -> int:
 
 
 def cmd_report(args) -> int:
-    rows = []
-    keys = ["stop_reason", "contact_time_s", "peak_force_N", "overshoot_pct", "settling_time_s",
-            "contact_losses", "final_force_N", "k_e_estimate", "b_e_estimate", "samples"]
-    for d in args.dirs:
-        p = Path(d) / "summary.json"
-        if not p.is_file():
-            raise UsageError(f"{d}: no summary.json in this folder")
-        try:
-            rows.append((d, json.loads(p.read_text())))
-        except json.JSONDecodeError:
-            raise UsageError(f"{p}: not valid JSON") from None
+    from .report import cli_report
 
-    def fmt(v):
-        return "-" if v is None else (f"{v:.4g}" if isinstance(v, float) else str(v))
+    try:
+        return cli_report(args.dirs, args.out)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
 
-    lines = ["| metric | " + " | ".join(d for d, _ in rows) + " |",
-             "|---|" + "---|" * len(rows)]
-    for k in keys:
-        lines.append(f"| {k} | " + " | ".join(fmt(s.get(k)) for _, s in rows) + " |")
-    text = "\n".join(lines)
-    print(text)
-    return EXIT_OK
+
+def cmd_tune(args) -> int:
+    from .tune import cli_tune
+
+    try:
+        return cli_tune(args.config, args.max_overshoot, args.stiffness, args.from_dir,
+                        args.out, args.sets)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def cmd_learn(args) -> int:
@@ -170,6 +167,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     def with_config(sp):
         sp.add_argument("config", help="YAML configuration (config/*.yaml)")
+        sp.add_argument("--overlay", action="append", metavar="FILE",
+                        help="apply an overlay file (e.g. tune's overlay.yaml) before --set")
         sp.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
                         help="override one config value (YAML value); repeatable")
 
@@ -206,9 +205,20 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("dir")
     sp.set_defaults(func=cmd_plot)
 
-    sp = sub.add_parser("report", help="side-by-side metrics of trial folders")
+    sp = sub.add_parser("report", help="side-by-side metrics and overlay of trial folders")
     sp.add_argument("dirs", nargs="+")
+    sp.add_argument("--out", help="report.md path or folder (default: the first DIR)")
     sp.set_defaults(func=cmd_report)
+
+    sp = sub.add_parser("tune", help="search lambda, b_f, bv_max by batch simulation")
+    sp.add_argument("config")
+    sp.add_argument("--max-overshoot", type=float, default=10.0, metavar="PCT")
+    sp.add_argument("--stiffness", metavar="LO:HI", help="stiffness range [N/m]")
+    sp.add_argument("--from", dest="from_dir", metavar="DIR",
+                    help="use the k_e/b_e estimate of a recorded trial")
+    sp.add_argument("--out", help="output folder (default trials/tune-NAME)")
+    sp.add_argument("--sets", type=int, default=4000, help="gain sets to simulate")
+    sp.set_defaults(func=cmd_tune)
 
     sp = sub.add_parser("learn", help="offline impedance estimate from a trial.csv")
     sp.add_argument("csv")

@@ -402,6 +402,32 @@ def from_dict(data: Any, src: str = "<config>", overrides: list[str] | None = No
     return cfg
 
 
+def overlay_overrides(path: str | Path) -> list[str]:
+    """``section.key=value`` strings from an overlay file: a YAML mapping of sections
+    (``controller: {lambda: 0, bf: 315}``, as ``semiactive tune`` writes) or one ``--set``
+    string per line (``#`` comments allowed). Raises :class:`ConfigError`."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except (OSError, UnicodeDecodeError):
+        raise ConfigError(f"{p}: cannot read overlay file") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError:
+        data = None
+    if isinstance(data, dict):
+        out = []
+        for sec, kv in data.items():
+            if not isinstance(kv, dict):
+                raise ConfigError(f"{p}: {sec}: expected a mapping")
+            for k, v in kv.items():
+                value = ".inf" if isinstance(v, float) and math.isinf(v) and v > 0 else v
+                out.append(f"{sec}.{k}={value}")
+        return out
+    lines = (ln.strip() for ln in text.splitlines())
+    return [ln for ln in lines if ln and not ln.startswith("#")]
+
+
 def load(path: str | Path, overrides: list[str] | None = None) -> Config:
     """Load ``path`` (YAML), apply ``overrides`` and validate. Raises :class:`ConfigError`."""
     p = Path(path)

@@ -1,0 +1,138 @@
+"""Gain tuner: the vectorised simulator against sim.simulate, the constraints it claims, outputs."""
+
+import math
+
+import numpy as np
+import pytest
+
+from semiactive import tune as tu
+from semiactive.cli import write_sim_trial
+from semiactive.config import load
+from semiactive.metrics import trial_metrics
+from semiactive.sim import simulate
+
+BALLOON = "config/balloon.yaml"
+
+
+def _sim(cfg, gains, k=None):
+    c2 = tu._with_gains(cfg, gains["lambda"], gains["bf"], gains["bv_max"], k)
+    res = simulate(c2)
+    cols = res.columns()
+    return res, cols, trial_metrics(cols, c2.controller.force_setpoint)
+
+
+def _meets(cfg, res, cols, m, limit):
+    return (res.stop_reason == "completed" and m["overshoot_pct"] <= limit
+            and m["settling_time_s"] is not None and m["contact_losses"] == 0
+            and m["peak_force_N"] < cfg.safety.max_force
+            and np.max(np.abs(cols["v_cmd"])) < cfg.safety.max_speed)
+
+
+@pytest.mark.parametrize("k", [500.0, 1500.0])
+def test_vectorised_simulator_matches_sim_simulate(k):
+    cfg = load(BALLOON, ["learning.method=known", "environment.force_noise=0", "trial.duration=3"])
+    gains = [(20000.0, 50.0, math.inf), (0.0, 500.0, math.inf), (5000.0, 200.0, 300.0),
+             (3e5, 100.0, 500.0)]
+    g = np.array(gains)
+    r = tu.simulate_batch(cfg, g[:, 0], g[:, 1], g[:, 2], k)
+    for i, (lam, bf, bv) in enumerate(gains):
+        res, cols, m = _sim(cfg, {"lambda": lam, "bf": bf, "bv_max": bv}, k)
+        if m["contact_losses"]:
+            continue  # a bouncing trial is chaotic: compare the well-behaved ones
+        assert r["peak_force_N"][i] == pytest.approx(m["peak_force_N"], abs=1e-6)
+        assert r["settling_time_s"][i] == pytest.approx(m["settling_time_s"], abs=1e-6)
+        assert r["contact_time_s"][i] == pytest.approx(m["contact_time_s"] + cols["timestamp"][0])
+        assert r["final_force_N"][i] == pytest.approx(m["final_force_N"], abs=1e-3)
+        assert r["contact_losses"][i] == 0 and r["stop"][i] == tu.STOP_NONE
+
+
+def test_batch_radius_equals_loop_model():
+    cfg = load(BALLOON)
+    model = tu.loop_model(cfg)
+    b = np.array([0.0, 50.0, 300.0, 950.0, 1500.0])
+    for k in (100.0, 500.0, 3000.0):
+        got = tu.batch_radius(model, k, b)
+        want = [model.radius(k, x - model.bf) for x in b]
+        np.testing.assert_allclose(got, want, rtol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def balloon_result():
+    cfg = load(BALLOON)
+    return cfg, tu.tune(cfg, 10.0, n_sets=300, seed=3, progress=False)
+
+
+def test_paper_gains_overshoot_the_balloon_and_tuner_fixes_it(balloon_result):
+    cfg, r = balloon_result
+    assert r.baseline.verified["overshoot_pct"] > 15.0   # ~23 % with lambda=20000, b_f=50
+    assert r.best is not None
+    res, cols, m = _sim(cfg, r.best.gains())
+    assert m["overshoot_pct"] <= 10.0
+    assert m["settling_time_s"] < r.baseline.verified["settling_time_s"]
+
+
+def test_tuned_gains_meet_claimed_constraints_alone(balloon_result):
+    cfg, r = balloon_result
+    for cand in [r.best] + r.runners_up:
+        res, cols, m = _sim(cfg, cand.gains())
+        assert _meets(cfg, res, cols, m, 10.0)
+        assert m["settling_time_s"] == pytest.approx(cand.verified["settling_time_s"])
+        assert m["overshoot_pct"] == pytest.approx(cand.verified["overshoot_pct"])
+        assert cand.radius < 1.0
+    ranked = [c.verified["settling_time_s"] for c in [r.best] + r.runners_up]
+    assert ranked == sorted(ranked)
+
+
+def test_stiffness_range_every_stiffness_stable_and_within_limits():
+    cfg = load(BALLOON)
+    r = tu.tune(cfg, 10.0, (300.0, 900.0), n_sets=200, seed=5, progress=False)
+    assert r.best is not None
+    assert r.stiffnesses == [300.0, pytest.approx(math.sqrt(300 * 900)), 900.0]
+    g = r.best.gains()
+    c2 = tu._with_gains(cfg, g["lambda"], g["bf"], g["bv_max"])
+    model = tu.loop_model(c2)
+    cap = max(0.0, c2.controller.mass * c2.trial.rate_hz - g["bf"])
+    for k in np.geomspace(300.0, 900.0, 9):
+        for xfd in (10.0 / k, 10.0 / c2.learning.z0[0]):
+            bv = min(g["lambda"] * xfd, g["bv_max"], cap)
+            assert model.radius(k, 0.0) < 1.0 and model.radius(k, bv) < 1.0
+    for k in r.stiffnesses:
+        res, cols, m = _sim(cfg, g, k)
+        assert _meets(cfg, res, cols, m, 10.0)
+
+
+def test_cli_tune_writes_overlay_usable_by_load(tmp_path, capsys):
+    trial = tmp_path / "trial"
+    cfg = load(BALLOON, ["trial.duration=2"])
+    write_sim_trial(cfg, simulate(cfg), trial, plot=False)
+    out = tmp_path / "tune"
+    code = tu.cli_tune(BALLOON, 10.0, None, str(trial), str(out), 120)
+    assert code == 0
+    for name in ("tune.json", "pareto.png", "overlay.yaml", "overlay.set"):
+        assert (out / name).is_file()
+    assert "BEST" in capsys.readouterr().out
+    sets = tu.overlay_sets(out / "overlay.yaml")
+    assert sets == tu.overlay_sets(out / "overlay.set")
+    tuned = load(BALLOON, sets)
+    assert {s.split("=")[0] for s in sets} == {"controller.lambda", "controller.bf",
+                                              "controller.bv_max"}
+    assert math.isfinite(tuned.controller.bf)
+    with pytest.raises(ValueError, match="LO:HI"):
+        tu.cli_tune(BALLOON, 10.0, "abc", None, str(out), 10)
+
+
+def test_interrupt_keeps_best_so_far(monkeypatch):
+    cfg = load(BALLOON)
+    real = tu.simulate_batch
+    calls = []
+
+    def flaky(*a, **kw):
+        calls.append(1)
+        if len(calls) > 2:
+            raise KeyboardInterrupt
+        return real(*a, **kw)
+
+    monkeypatch.setattr(tu, "simulate_batch", flaky)
+    r = tu.tune(cfg, 10.0, n_sets=400, seed=3, chunk=100, n_verify=2, progress=False)
+    assert r.interrupted and len(r.candidates) == 200
+    assert r.best is not None and r.best.verified["ok"]

@@ -1,0 +1,65 @@
+"""Benchmark of the tuner's vectorised simulator against the one-trial sim.simulate.
+
+The 6 s balloon trial at 100 Hz (config/balloon.yaml, speedl plant): gain sets simulated per
+second by :func:`semiactive.tune.simulate_batch` (10,000 random sets in one batch, and the
+full tune chunking) and by :func:`semiactive.sim.simulate` (one trial each, retract off so both
+simulate the same span: approach + 6 s hold). Goal: 10,000 sets in < 30 s, >= 50x per set.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from semiactive.config import load
+from semiactive.sim import simulate
+from semiactive.tune import _learning_n_trust, _with_gains, sample_gains, simulate_batch
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sets", type=int, default=10_000)
+    ap.add_argument("--single", type=int, default=30, help="sim.simulate runs to time")
+    args = ap.parse_args()
+    cfg = load(ROOT / "config/balloon.yaml")
+    gains = sample_gains(cfg, args.sets, np.random.default_rng(0))
+    n_trust = _learning_n_trust(cfg)
+    t0 = time.perf_counter()
+    r = simulate_batch(cfg, gains[:, 0], gains[:, 1], gains[:, 2], cfg.environment.stiffness,
+                       n_trust=n_trust)
+    vec = time.perf_counter() - t0
+    done = int(r["completed"].sum())
+    t0 = time.perf_counter()
+    for lo in range(0, args.sets, 2048):
+        g = gains[lo:lo + 2048]
+        simulate_batch(cfg, g[:, 0], g[:, 1], g[:, 2], cfg.environment.stiffness,
+                       n_trust=n_trust)
+    vec_chunked = time.perf_counter() - t0
+    single = []
+    no_retract = load(ROOT / "config/balloon.yaml", ["trial.retract=false"])
+    for i in range(args.single):
+        c2 = _with_gains(no_retract, *gains[i])
+        t0 = time.perf_counter()
+        simulate(c2)
+        single.append(time.perf_counter() - t0)
+    per_single = float(np.median(single))
+    per_vec = vec / args.sets
+    print(f"balloon 6 s trial at {cfg.trial.rate_hz:g} Hz, speedl plant, "
+          f"{args.sets} gain sets ({done} ran the full hold)")
+    print(f"  vectorised, one batch : {vec:7.2f} s  {args.sets / vec:9.0f} sets/s  "
+          f"{per_vec * 1e3:7.3f} ms/set  [goal: {args.sets} sets < 30 s: "
+          f"{'met' if vec < 30 else 'MISSED'}]")
+    print(f"  vectorised, 2048/chunk: {vec_chunked:7.2f} s  {args.sets / vec_chunked:9.0f} sets/s")
+    print(f"  sim.simulate (median of {args.single}, no retract): {per_single * 1e3:7.2f} ms/set "
+          f"{1.0 / per_single:7.1f} sets/s")
+    ratio = per_single / per_vec
+    print(f"  speed-up per set: {ratio:7.0f}x  [goal >= 50x: {'met' if ratio >= 50 else 'MISSED'}]")
+
+
+if __name__ == "__main__":
+    main()
