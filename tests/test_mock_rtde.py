@@ -209,3 +209,41 @@ def test_contact_stiffness_at_truth_rtde_and_sensor():
             assert all(rec[2] == 0 for rec in recs)
             assert mean == pytest.approx(expect, abs=0.1)
             assert np.linalg.norm(mean) / x == pytest.approx(k, rel=0.02)
+
+
+def test_contact_stiffness_at_the_usb_sensor():
+    """The serial path: the UsbDaqDriver reads the mock DAQ's pty while ur_rtde presses the
+    TCP into the surface; force / penetration is the configured stiffness."""
+    from semiactive.hardware.optoforce_driver import UsbDaqDriver
+    from semiactive.mock.sensor import MOCK_USB_SENSITIVITIES
+
+    host = "127.0.0.79"
+    cfg = config.load(CFG, ["environment.force_noise=0.02"])
+    k = cfg.environment.stiffness
+    with MockUR(cfg, host=host, sensor="usb") as mock, control(host, 100.0) as c:
+        drv = UsbDaqDriver(mock.sensor_port, MOCK_USB_SENSITIVITIES, rate_hz=100.0)
+        drv.open()
+        try:
+            end = time.monotonic() + 5.0
+            while mock.penetration() < 0.01 and time.monotonic() < end:
+                t = c.initPeriod()
+                c.speedL([0.0, 0.0, -0.05, 0.0, 0.0, 0.0], 1.0, 0.0)
+                c.waitPeriod(t)
+            assert c.speedStop(5.0)
+            x, _ = mock.truth.penetration()
+            time.sleep(0.1)
+            samples = []
+            last = None
+            end = time.monotonic() + 2.0
+            while len(samples) < 20 and time.monotonic() < end:
+                s = drv.latest()
+                if s is not None and s.counter != last:
+                    samples.append(s)
+                    last = s.counter
+                time.sleep(0.004)
+        finally:
+            drv.close()
+    assert len(samples) >= 20 and all(s.valid for s in samples)
+    fz = np.mean([s.wrench[2] for s in samples])
+    # sensor frame = base frame here; the surface pushes the tool up (+z) with k x
+    assert fz / x == pytest.approx(k, rel=0.02)
