@@ -33,7 +33,7 @@ from semiactive import config
 from semiactive.runner import run_trial
 a = json.loads(sys.argv[1])
 cfg = config.from_dict(a["config"], "balloon")
-code, summary = run_trial(cfg, a["host"], a["out"], confirm=True, progress=False)
+code, summary = run_trial(cfg, a["host"], a["out"], progress=False, echo=False)
 if code == 2:
     print(summary.get("error"), file=sys.stderr)
 sys.exit(code)
@@ -123,7 +123,7 @@ def test_refuses_in_protective_stop(tmp_path):
 
 def test_unreachable_host_is_clear_and_fast(tmp_path):
     t0 = time.monotonic()
-    code, summary = run_trial(_cfg(), "127.0.0.157", tmp_path, progress=False)
+    code, summary = run_trial(_cfg(), "127.0.0.157", tmp_path, progress=False, echo=False)
     assert code == EXIT_REFUSED
     assert "127.0.0.157" in summary["error"] and "cannot connect" in summary["error"]
     assert time.monotonic() - t0 < 5.0

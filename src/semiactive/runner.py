@@ -1,18 +1,24 @@
 """The real-time trial on a robot (real or mock) over RTDE.
 
-Sequence: connect + preflight (refusal -> exit 2) -> zero the sensor with the robot still
-(phase 0: mean of ``sensor.bias_samples`` wrenches, subtracted from then on) -> arm the
-watchdog -> approach / contact / hold / retract through :class:`ContactPipeline` -> done.
+Sequence: check the sensor setup (refusal -> exit 2, before anything connects) -> connect +
+preflight (refusal -> exit 2) -> print the plan and, with ``confirm``, ask on stdin (anything
+but y/yes, EOF or Ctrl-C -> exit 2, no motion) -> zero the sensor with the robot still (phase 0:
+mean of ``sensor.bias_samples`` wrenches, subtracted from then on) -> arm the watchdog ->
+approach / contact / hold / retract through :class:`ContactPipeline` -> done.
 
-Per cycle (monotonic deadlines, ``time.sleep`` so that the sensor thread runs): read the robot,
-take the newest sensor sample (``force_t = t_host - sensor.latency``), project the
-bias-free wrench on the axis ``F = -axis . (R @ f)``, build a :class:`Measurement`, step the
-pipeline, send ``speedL`` (or stop), record a row in the simulator's layout.
+Per cycle (monotonic deadlines; ``time.sleep`` to the deadline so that the sensor thread runs;
+an optional short spin, ``SPIN_S``, is off): read the robot, take the newest sensor sample
+(``force_t = t_host - sensor.latency``), project the bias-free wrench on the axis
+``F = -axis . (R @ f)``, build a :class:`Measurement`, step the pipeline, send ``speedL`` (or
+stop), record a row in the simulator's layout (flushed every 50 ms: a ``kill -9`` loses at most
+the last ~0.06 s).
 
 Every exit path (end, supervisor stop, exception, SIGINT/SIGTERM -> ``interrupted``) sends
-``speedStop`` first, retracts only when that is safe (never after ``NO_RETRACT`` reasons),
-then writes ``summary.json`` and ``trial.json``. Exit codes: 0 completed, 1 supervisor or
-fault stop, 2 refusal before motion (unreachable robot, robot not ready, bad sensor setup).
+``speedStop`` first, retracts only when that is safe (never after ``NO_RETRACT`` reasons; a
+second signal ends the retract), then writes ``summary.json`` and ``trial.json``. Until the
+motion starts a signal aborts at once (exit 2); from then on it only sets a flag that the loop
+reads. Exit codes: 0 completed, 1 supervisor or fault stop (or interrupted), 2 refusal before
+motion (bad sensor setup, unreachable robot, robot not ready, not confirmed).
 """
 
 from __future__ import annotations
@@ -53,6 +59,13 @@ from .sim import _row
 
 EXIT_OK, EXIT_STOPPED, EXIT_REFUSED = 0, 1, 2
 RETRACT_TIMEOUT = 15.0  # s
+FLUSH_INTERVAL = 0.05  # s: trial.csv reaches the OS at least this often
+PROGRESS_INTERVAL = 0.5  # s between progress lines
+# s: sleep to the deadline minus this, then spin on time.sleep(0). 0 (off): measured at 500 Hz
+# on 2 CPUs, a 0.3 ms spin left the overrun rate within the noise (sleep overshoot outliers of
+# 1-5 ms are scheduler wake-ups, which a spin cannot fix) and starved the UDP sensor (thread or
+# mock process) into sensor_stale in 3 of 3 runs (1 of 5 without the spin).
+SPIN_S = 0.0
 
 
 class _Row:
@@ -65,26 +78,39 @@ class _Row:
         self.in_contact = False
 
 
+def check_sensor_config(cfg: Config) -> None:
+    """Refuse a sensor setup a run cannot use, before anything connects. Raises ValueError
+    with one line naming the key."""
+    sc = cfg.sensor
+    if sc.kind == "sim":
+        raise ValueError("sensor.kind: 'sim' is for simulate; a run needs udp or usb")
+    if sc.kind == "usb":
+        if not sc.serial_port:
+            raise ValueError("sensor.serial_port: required for sensor.kind usb "
+                             "(e.g. /dev/ttyACM0)")
+        if sc.sensitivities is None:
+            raise ValueError("sensor.sensitivities: required for sensor.kind usb (6 values: "
+                             "counts per N for Fx,Fy,Fz and per N m for Tx,Ty,Tz, from the "
+                             "sensor's sensitivity report)")
+
+
 def open_sensor(cfg: Config, robot_host: str):
     """The force sensor driver named by ``sensor.kind`` (opened). Raises ValueError."""
+    check_sensor_config(cfg)
     sc = cfg.sensor
     if sc.kind == "udp":
         from .hardware.optoforce_driver import UdpRdtDriver
 
         drv = UdpRdtDriver(sc.host or robot_host, sc.port, sc.rate_hz, sc.filter_code,
                            bias=False)
-    elif sc.kind == "usb":
+    else:
         from .hardware.optoforce_driver import UsbDaqDriver
 
-        if not sc.serial_port or sc.sensitivities is None:
-            raise ValueError("sensor.kind usb needs sensor.serial_port and sensor.sensitivities")
         drv = UsbDaqDriver(sc.serial_port, sc.sensitivities, sc.rate_hz, sc.filter_code,
                            zero=False)
-    else:
-        raise ValueError("sensor.kind: 'sim' is for simulate; a run needs udp or usb")
     try:
         drv.open()
-    except (OSError, TimeoutError) as e:
+    except (OSError, TimeoutError, ValueError) as e:
         raise ValueError(f"sensor ({sc.kind}): {e}") from None
     return drv
 
@@ -105,10 +131,16 @@ def _versions() -> dict:
 
 
 class _Signals:
-    """SIGINT/SIGTERM -> a flag (main thread only); restored on exit."""
+    """SIGINT/SIGTERM handling (main thread only; restored on exit).
+
+    Before the motion (``deferred`` False) a signal raises KeyboardInterrupt at once: nothing
+    moves yet, the connections are closed by the callers' ``finally``. Once ``deferred`` is
+    set it only records the signal in ``hit`` for the control loop to read."""
 
     def __init__(self) -> None:
         self.hit: int | None = None
+        self.first: int | None = None  # the first signal received (kept for the summary)
+        self.deferred = False
         self._old: dict = {}
 
     def __enter__(self) -> _Signals:
@@ -119,52 +151,154 @@ class _Signals:
 
     def _handle(self, signum, frame) -> None:
         self.hit = signum
+        self.first = self.first or signum
+        if not self.deferred:
+            raise KeyboardInterrupt
 
     def __exit__(self, *exc) -> None:
         for sig, h in self._old.items():
             signal.signal(sig, h)
+        self._old = {}
+
+
+def _sleep_until(deadline: float) -> None:
+    """``time.sleep`` to ``deadline - SPIN_S`` (the sensor thread runs meanwhile), then spin on
+    ``time.sleep(0)``, which releases the GIL on each turn."""
+    delay = deadline - time.monotonic()
+    if delay > SPIN_S:
+        time.sleep(delay - SPIN_S)
+    while time.monotonic() < deadline:
+        time.sleep(0)
 
 
 def _progress(res, force, s, t) -> None:
     k = res.estimate.k
-    sys.stderr.write(f"\r[{t:6.2f} s] {PHASE_NAMES.get(res.phase, res.phase):8s} "
-                     f"F={force:7.2f} N  s={s * 1000:7.2f} mm  k_hat={k:8.1f} N/m ")
+    head, tail = ("\r", " ") if sys.stderr.isatty() else ("", "\n")
+    sys.stderr.write(f"{head}[{t:6.2f} s] {PHASE_NAMES.get(res.phase, res.phase):8s} "
+                     f"F={force:7.2f} N  s={s * 1000:7.2f} mm  k_hat={k:8.1f} N/m{tail}")
     sys.stderr.flush()
 
 
-def run_trial(cfg: Config, host: str, out_dir: str | Path, confirm: bool = True,
-              progress: bool = True) -> tuple[int, dict]:
+def default_out_dir(cfg: Config) -> Path:
+    return Path("trials") / f"run-{cfg.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+def sensor_address(cfg: Config, host: str) -> str:
+    sc = cfg.sensor
+    if sc.kind == "udp":
+        return f"udp {sc.host or host}:{sc.port}"
+    if sc.kind == "usb":
+        return f"usb {sc.serial_port}"
+    return sc.kind
+
+
+def plan_text(cfg: Config, host: str, out: Path, controller_version: str | None = None
+              ) -> str:
+    """What the trial will do, for the operator (printed before the confirmation)."""
+    tc, sf, rc, sc = cfg.trial, cfg.safety, cfg.robot, cfg.sensor
+    ver = parse_version(controller_version) or "version unknown"
+    axis = "[" + ", ".join(f"{a:g}" for a in rc.axis) + "]"
+    after = (f"retract to the start at {tc.retract_speed:g} m/s" if tc.retract
+             else "stop in place")
+    return "\n".join([
+        f"plan: {cfg.name} trial on robot {host} (controller {ver}, {rc.profile}), "
+        f"speedL at {tc.rate_hz:g} Hz",
+        f"  axis {axis} (base frame); approach {tc.approach_speed:g} m/s, "
+        f"at most {tc.max_approach_time:g} s without contact",
+        f"  contact: F_d {cfg.controller.force_setpoint:g} N held {tc.duration:g} s, then {after}",
+        f"  limits: force {sf.max_force:g} N, speed {sf.max_speed:g} m/s, travel "
+        f"{sf.max_travel:g} m, penetration {sf.max_penetration:g} m; speedL acceleration "
+        f"{rc.acceleration:g} m/s^2, watchdog {rc.watchdog_hz:g} Hz",
+        f"  sensor: {sensor_address(cfg, host)} at {sc.rate_hz:g} Hz, zeroed over "
+        f"{sc.bias_samples} samples with the robot still",
+        f"  trial folder: {out}",
+    ])
+
+
+def _ask(question: str) -> bool:
+    sys.stderr.write(question)
+    sys.stderr.flush()
+    try:
+        line = sys.stdin.readline() if sys.stdin is not None else ""
+    except (OSError, ValueError):
+        line = ""
+    if not line.endswith("\n") or not (sys.stdin and sys.stdin.isatty()):
+        sys.stderr.write("\n")
+    return line.strip().lower() in ("y", "yes")
+
+
+def run_trial(cfg: Config, host: str, out_dir: str | Path | None = None, confirm: bool = False,
+              progress: bool = True, echo: bool = True) -> tuple[int, dict]:
     """Run one trial on the robot at ``host``; write ``out_dir``. Returns (exit code, summary).
 
-    ``confirm=False`` asks on stdin before moving (``--yes`` gives True)."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    period = 1.0 / cfg.trial.rate_hz
+    ``confirm=True`` prints the plan and asks on stdin before any motion; anything but
+    y/yes (also EOF or Ctrl-C) refuses with exit 2 (the CLI passes ``confirm=not --yes``).
+    ``echo``: the plan and any refusal (one line) on stderr, the summary JSON on stdout.
+    ``progress``: a progress line every 0.5 s on stderr. ``out_dir`` None:
+    ``trials/run-NAME-DATE-TIME``."""
+    out = Path(out_dir) if out_dir is not None else default_out_dir(cfg)
+    loud = echo or confirm
+
+    def refuse(msg: str) -> tuple[int, dict]:
+        if loud:
+            print(f"error: {msg}", file=sys.stderr)
+        return EXIT_REFUSED, {"mode": "run", "error": msg}
+
+    try:
+        check_sensor_config(cfg)
+    except ValueError as e:
+        return refuse(str(e))
     robot = URBackend(host, cfg.trial.rate_hz, cfg.robot)
     sensor = None
-    try:
+    with _Signals() as sigs:
         try:
-            robot.connect()
-            robot.preflight()
-        except RobotError as e:
-            return EXIT_REFUSED, {"mode": "run", "error": str(e)}
-        try:
-            sensor = open_sensor(cfg, host)
-        except ValueError as e:
-            return EXIT_REFUSED, {"mode": "run", "error": str(e)}
-        if not confirm:
-            ans = input(f"move robot {host} along {cfg.robot.axis}? [y/N] ")
-            if ans.strip().lower() not in ("y", "yes"):
-                return EXIT_REFUSED, {"mode": "run", "error": "not confirmed"}
-        return _run(cfg, robot, sensor, out, period, progress)
-    finally:
-        if sensor is not None:
-            sensor.close()
-        robot.close()
+            try:
+                robot.connect()
+                robot.preflight()
+            except RobotError as e:
+                return refuse(str(e))
+            try:
+                sensor = open_sensor(cfg, host)
+            except ValueError as e:
+                return refuse(str(e))
+            if loud:
+                print(plan_text(cfg, host, out, robot.controller_version), file=sys.stderr)
+            if confirm:
+                if not _ask(f"move robot {host} along {list(cfg.robot.axis)}? [y/N] "):
+                    return refuse("not confirmed; nothing moved")
+                try:  # the robot may have changed while the operator read the plan
+                    robot.preflight()
+                except RobotError as e:
+                    return refuse(str(e))
+            out.mkdir(parents=True, exist_ok=True)
+            code, summary = _run(cfg, robot, sensor, out, 1.0 / cfg.trial.rate_hz, progress,
+                                 sigs)
+        except KeyboardInterrupt:
+            if sigs.deferred:  # pragma: no cover - the handler does not raise once deferred
+                raise
+            return refuse("interrupted before any motion")
+        finally:
+            if sensor is not None:
+                sensor.close()
+            robot.close()
+    if echo:
+        print(json.dumps(summary, indent=2, default=str))
+        print(f"{summary['stop_reason']}: trial folder {out}", file=sys.stderr)
+    return code, summary
 
 
-def _run(cfg: Config, robot: URBackend, sensor, out: Path, period: float, progress: bool
-         ) -> tuple[int, dict]:
+def _trial_json(cfg: Config, robot: URBackend, sensor, t0: float, bias) -> dict:
+    return {"config_name": cfg.name, "config": cfg.to_dict(), "versions": _versions(),
+            "t0_monotonic": t0,  # time.monotonic() at trial.csv timestamp 0 (this host)
+            "robot": {"host": robot.host, "controller_version": robot.controller_version,
+                      "commands_failed": robot.commands_failed},
+            "sensor": {"serial": sensor.serial_number(), "settings": sensor.settings(),
+                       "stats": sensor.stats(), "bias": list(bias)},
+            "columns": list(COLUMNS)}
+
+
+def _run(cfg: Config, robot: URBackend, sensor, out: Path, period: float, progress: bool,
+         sigs: _Signals) -> tuple[int, dict]:
     axis = np.array(cfg.robot.axis, dtype=float)
     axis_l = axis.tolist()
     rot = np.array(cfg.sensor.rotation, dtype=float)
@@ -172,10 +306,13 @@ def _run(cfg: Config, robot: URBackend, sensor, out: Path, period: float, progre
     latency = cfg.sensor.latency
     fd = cfg.controller.force_setpoint
     estimator = build_estimator(cfg)
-    rec = CsvRecorder(out / "trial.csv")
+    sigs.deferred = True  # from here on a signal is a flag: the loop stops the robot
+    rec = CsvRecorder(out / "trial.csv", flush_interval=FLUSH_INTERVAL)
     stop_reason: str | None = None
     error: str | None = None
     t0 = time.monotonic()
+    # written now so that a killed run leaves the configuration and the clock origin
+    write_json(out / "trial.json", _trial_json(cfg, robot, sensor, t0, [0.0] * 6))
     periods: list[float] = []
     step_us: list[float] = []
     overruns = 0
@@ -198,117 +335,115 @@ def _run(cfg: Config, robot: URBackend, sensor, out: Path, period: float, progre
         return s, sdot, f, sample.t_host - latency - t0, bool(sample.valid), wb, \
             time.monotonic() - sample.t_host + latency
 
-    with _Signals() as sigs:
-        try:
-            # ---- phase 0: zero the sensor with the robot still
-            need = cfg.sensor.bias_samples
-            acc: list[np.ndarray] = []
-            last_counter = None
-            deadline = time.monotonic() + max(3.0, 3 * need / cfg.sensor.rate_hz)
-            est0 = estimator.estimate
-            while len(acc) < need:
-                if time.monotonic() > deadline:
-                    stop_reason = safety.SENSOR_STALE
-                    break
-                if sigs.hit:
-                    stop_reason = safety.INTERRUPTED
-                    break
-                sample = sensor.latest()
-                if sample is not None and sample.counter != last_counter and sample.valid:
-                    last_counter = sample.counter
-                    acc.append(np.asarray(sample.wrench, dtype=float))
-                st = robot.read()
-                if not st.connected or st.protective_stop:
-                    stop_reason = safety.PROTECTIVE_STOP if st.protective_stop \
-                        else safety.ROBOT_DISCONNECTED
-                    break
-                robot.kick()
-                s, sdot, f, ft, ok, wb, age = measure(st, sample)
-                rec.write(_row(time.monotonic() - t0, st.pose, st.speed, wb, axis_l, 0.0, s,
-                               sdot, f, _Row(PHASE_ZERO, est0), fd, age, 0.0))
-                time.sleep(period)
-            if acc:
-                bias = np.mean(acc, axis=0)
-            # ---- the trial
-            if stop_reason is None:
-                robot.arm_watchdog()
-                tstart = time.monotonic()
-                pipe = ContactPipeline(cfg, estimator, start_time=tstart - t0)
-                deadline = tstart
-                prev = None
-                while True:
-                    now = time.monotonic()
-                    late = now - deadline > period
-                    if prev is not None:
-                        periods.append(now - prev)
-                    prev = now
-                    if late:
-                        overruns += 1
-                        deadline = now  # re-anchor: do not burst to catch up
-                    if pipe.supervisor.cycle_timing(late) is not None:
-                        pipe.stop(safety.OVERRUN)
-                    if sigs.hit:
-                        pipe.stop(safety.INTERRUPTED)
-                    st = robot.read()
-                    sample = sensor.latest()
-                    s, sdot, f, ft, ok, wb, age = measure(st, sample)
-                    t = now - t0
-                    m = Measurement(t, s, sdot, f, ft, ok, robot_ok=st.connected
-                                    and st.program_running, protective_stop=st.protective_stop)
-                    c0 = time.perf_counter_ns()
-                    res = pipe.step(m)
-                    dus = (time.perf_counter_ns() - c0) / 1000.0
-                    step_us.append(dus)
-                    if res.phase in (PHASE_STOPPED, PHASE_DONE):
-                        robot.speed_stop()
-                        stopped_sent = True
-                        speedstop_t = time.monotonic()
-                        rec.write(_row(t, st.pose, st.speed, wb, axis_l, 0.0, s, sdot, f, res,
-                                       fd, age, dus))
-                        stop_reason = pipe.stop_reason
-                        break
-                    if not robot.speed_l(res.v_cmd):
-                        st2 = robot.read()
-                        pipe.stop(safety.PROTECTIVE_STOP if st2.protective_stop
-                                  else safety.ROBOT_DISCONNECTED)
-                    rec.write(_row(t, st.pose, st.speed, wb, axis_l, res.v_cmd, s, sdot, f,
-                                   res, fd, age, dus))
-                    if progress and now - last_progress >= 0.5:
-                        last_progress = now
-                        _progress(res, f, s, t)
-                    deadline += period
-                    delay = deadline - time.monotonic()
-                    if delay > 0:
-                        time.sleep(delay)
-        except BaseException as e:  # noqa: BLE001 - every exit path stops the robot
-            if not stopped_sent:
-                robot.speed_stop()
-                stopped_sent = True
-                speedstop_t = time.monotonic()
-            if isinstance(e, KeyboardInterrupt):
+    try:
+        # ---- phase 0: zero the sensor with the robot still
+        need = cfg.sensor.bias_samples
+        acc: list[np.ndarray] = []
+        last_counter = None
+        deadline = time.monotonic() + max(3.0, 3 * need / cfg.sensor.rate_hz)
+        est0 = estimator.estimate
+        while len(acc) < need:
+            if time.monotonic() > deadline:
+                stop_reason = safety.SENSOR_STALE
+                break
+            if sigs.hit:
                 stop_reason = safety.INTERRUPTED
-            else:
-                stop_reason = safety.INTERNAL_ERROR
-                error = "".join(traceback.format_exception_only(type(e), e)).strip()
-                traceback.print_exc(file=sys.stderr)
-        finally:
-            if not stopped_sent:
-                robot.speed_stop()
-                speedstop_t = time.monotonic()
-            if stop_reason is None:
-                stop_reason = safety.INTERNAL_ERROR
-            if progress:
-                sys.stderr.write("\n")
-            retracted = False
-            try:
-                if stop_reason not in safety.NO_RETRACT and stop_reason != safety.COMPLETED:
-                    retracted = _retract(cfg, robot, rec, start_pose, axis, axis_l, period,
-                                         t0, estimator, fd, sigs)
-            except BaseException as e:  # noqa: BLE001
-                robot.speed_stop()
-                error = error or f"retract: {e!r}"
-            robot.stop_script()
-            rec.close()
+                break
+            sample = sensor.latest()
+            if sample is not None and sample.counter != last_counter and sample.valid:
+                last_counter = sample.counter
+                acc.append(np.asarray(sample.wrench, dtype=float))
+            st = robot.read()
+            if not st.connected or st.protective_stop:
+                stop_reason = safety.PROTECTIVE_STOP if st.protective_stop \
+                    else safety.ROBOT_DISCONNECTED
+                break
+            robot.kick()
+            s, sdot, f, ft, ok, wb, age = measure(st, sample)
+            rec.write(_row(time.monotonic() - t0, st.pose, st.speed, wb, axis_l, 0.0, s,
+                           sdot, f, _Row(PHASE_ZERO, est0), fd, age, 0.0))
+            time.sleep(period)
+        if acc:
+            bias = np.mean(acc, axis=0)
+        # ---- the trial
+        if stop_reason is None:
+            robot.arm_watchdog()
+            tstart = time.monotonic()
+            pipe = ContactPipeline(cfg, estimator, start_time=tstart - t0)
+            deadline = tstart
+            prev = None
+            while True:
+                now = time.monotonic()
+                late = now - deadline > period
+                if prev is not None:
+                    periods.append(now - prev)
+                prev = now
+                if late:
+                    overruns += 1
+                    deadline = now  # re-anchor: do not burst to catch up
+                if pipe.supervisor.cycle_timing(late) is not None:
+                    pipe.stop(safety.OVERRUN)
+                if sigs.hit:
+                    pipe.stop(safety.INTERRUPTED)
+                st = robot.read()
+                sample = sensor.latest()
+                s, sdot, f, ft, ok, wb, age = measure(st, sample)
+                t = now - t0
+                m = Measurement(t, s, sdot, f, ft, ok, robot_ok=st.connected
+                                and st.program_running, protective_stop=st.protective_stop)
+                c0 = time.perf_counter_ns()
+                res = pipe.step(m)
+                dus = (time.perf_counter_ns() - c0) / 1000.0
+                step_us.append(dus)
+                if res.phase in (PHASE_STOPPED, PHASE_DONE):
+                    robot.speed_stop()
+                    stopped_sent = True
+                    speedstop_t = time.monotonic()
+                    rec.write(_row(t, st.pose, st.speed, wb, axis_l, 0.0, s, sdot, f, res,
+                                   fd, age, dus))
+                    stop_reason = pipe.stop_reason
+                    break
+                if not robot.speed_l(res.v_cmd):
+                    st2 = robot.read()
+                    pipe.stop(safety.PROTECTIVE_STOP if st2.protective_stop
+                              else safety.ROBOT_DISCONNECTED)
+                rec.write(_row(t, st.pose, st.speed, wb, axis_l, res.v_cmd, s, sdot, f,
+                               res, fd, age, dus))
+                if progress and now - last_progress >= PROGRESS_INTERVAL:
+                    last_progress = now
+                    _progress(res, f, s, t)
+                deadline += period
+                _sleep_until(deadline)
+    except BaseException as e:  # noqa: BLE001 - every exit path stops the robot
+        if not stopped_sent:
+            robot.speed_stop()
+            stopped_sent = True
+            speedstop_t = time.monotonic()
+        if isinstance(e, KeyboardInterrupt):
+            stop_reason = safety.INTERRUPTED
+        else:
+            stop_reason = safety.INTERNAL_ERROR
+            error = "".join(traceback.format_exception_only(type(e), e)).strip()
+            traceback.print_exc(file=sys.stderr)
+    finally:
+        if not stopped_sent:
+            robot.speed_stop()
+            speedstop_t = time.monotonic()
+        if stop_reason is None:
+            stop_reason = safety.INTERNAL_ERROR
+        if progress and sys.stderr.isatty():
+            sys.stderr.write("\n")
+        # a completed trial has retracted through the pipeline already (trial.retract)
+        retracted = stop_reason == safety.COMPLETED and cfg.trial.retract
+        try:
+            if stop_reason not in safety.NO_RETRACT and stop_reason != safety.COMPLETED:
+                retracted = _retract(cfg, robot, rec, start_pose, axis, axis_l, period,
+                                     t0, estimator, fd, sigs)
+        except BaseException as e:  # noqa: BLE001
+            robot.speed_stop()
+            error = error or f"retract: {e!r}"
+        robot.stop_script()
+        rec.close()
 
     cols = read_csv(out / "trial.csv")
     trial_rows = cols["phase"] != PHASE_ZERO
@@ -325,16 +460,12 @@ def _run(cfg: Config, robot: URBackend, sensor, out: Path, period: float, progre
     summary["controller_version"] = parse_version(robot.controller_version)
     summary["retracted"] = retracted
     summary["speedstop_t"] = speedstop_t
+    if stop_reason == safety.INTERRUPTED and sigs.first:
+        summary["signal"] = signal.Signals(sigs.first).name
     if error:
         summary["error"] = error
     write_json(out / "summary.json", summary)
-    write_json(out / "trial.json", {
-        "config_name": cfg.name, "config": cfg.to_dict(), "versions": _versions(),
-        "robot": {"host": robot.host, "controller_version": robot.controller_version,
-                  "commands_failed": robot.commands_failed},
-        "sensor": {"serial": sensor.serial_number(), "settings": sensor.settings(),
-                   "stats": sensor.stats(), "bias": bias.tolist()},
-        "columns": list(COLUMNS)})
+    write_json(out / "trial.json", _trial_json(cfg, robot, sensor, t0, bias.tolist()))
     return (EXIT_OK if stop_reason == safety.COMPLETED else EXIT_STOPPED), summary
 
 
@@ -395,9 +526,10 @@ def _port_free(host: str, port: int) -> bool:
 
 
 def free_loopback(ports=(30004, 29999, 30003)) -> str:
-    """A loopback address 127.0.0.x (x in 100..250) whose mock ports are free."""
+    """A loopback address 127.0.0.x (x in 180..250, clear of the tests' fixed addresses)
+    whose mock ports are free."""
     for _ in range(200):
-        host = f"127.0.0.{random.randint(100, 250)}"
+        host = f"127.0.0.{random.randint(180, 250)}"
         if all(_port_free(host, p) for p in ports):
             return host
     raise RuntimeError("no free loopback address for the mock")
@@ -476,11 +608,14 @@ def demo(out_dir: str | Path = "demo_trial", overrides: list[str] | None = None,
     except ConfigError as e:
         print(str(e), file=sys.stderr)
         return EXIT_REFUSED
+    if out_dir is None:
+        out_dir = "demo_trial"
     with MockProcess(cfg) as mock:
         print(mock.banner, file=sys.stderr)
-        code, summary = run_trial(cfg, mock.host, out_dir, confirm=True, progress=progress)
+        code, summary = run_trial(cfg, mock.host, out_dir, progress=progress, echo=False)
     if code == EXIT_REFUSED:
         print(summary.get("error", "refused"), file=sys.stderr)
         return code
     print(json.dumps(summary, indent=2, default=str))
+    print(f"trial folder: {out_dir}", file=sys.stderr)
     return code

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 import re
 import socket
+import struct
 import time
 from dataclasses import dataclass
 
@@ -78,6 +79,38 @@ def _probe(host: str, port: int, timeout: float) -> None:
                          f"({e.strerror or e.__class__.__name__})") from None
 
 
+RTDE_REQUEST_PROTOCOL_VERSION = ord("V")
+
+
+def probe_rtde(host: str, timeout: float) -> None:
+    """Ask the RTDE server for protocol version 2 with a deadline. ``ur_rtde``'s constructors
+    block without one on a peer that accepts TCP but never answers (another device, a
+    controller still booting): this refuses such a host within ``timeout`` instead."""
+    deadline = time.monotonic() + timeout
+    try:
+        with socket.create_connection((host, RTDE_PORT), timeout=timeout) as s:
+            s.sendall(struct.pack(">HBH", 5, RTDE_REQUEST_PROTOCOL_VERSION, 2))
+            buf = b""
+            while len(buf) < 3 or len(buf) < struct.unpack(">H", buf[:2])[0]:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise TimeoutError
+                s.settimeout(left)
+                chunk = s.recv(64)
+                if not chunk:
+                    raise RobotError(f"robot {host}: RTDE server on port {RTDE_PORT} closed "
+                                     "the connection during the version request")
+                buf += chunk
+    except TimeoutError:
+        raise RobotError(f"robot {host}: no RTDE answer on port {RTDE_PORT} within "
+                         f"{timeout:g} s (not a UR controller, or not ready)") from None
+    except OSError as e:
+        raise RobotError(f"robot {host}: cannot connect to port {RTDE_PORT} "
+                         f"({e.strerror or e.__class__.__name__})") from None
+    if buf[2] != RTDE_REQUEST_PROTOCOL_VERSION:
+        raise RobotError(f"robot {host}: port {RTDE_PORT} does not speak RTDE")
+
+
 def dashboard_version(host: str, timeout: float = 1.0) -> str | None:
     """PolyScope version line from the dashboard server (None if unavailable)."""
     try:
@@ -120,6 +153,7 @@ class URBackend:
 
         _probe(self.host, RTDE_PORT, self.connect_timeout)
         _probe(self.host, DASHBOARD_PORT, self.connect_timeout)
+        probe_rtde(self.host, self.connect_timeout)
         self.controller_version = dashboard_version(self.host)
         try:
             self.rtde_r = rtde_receive.RTDEReceiveInterface(self.host, self.rate_hz, VARIABLES)

@@ -1,0 +1,263 @@
+"""``semiactive run`` from the command line against a MockUR started here: signals, kill -9,
+refusals, the plan and its confirmation, progress, retract policy.
+
+Each test runs ``python -m semiactive.cli run ...`` in a subprocess (``ur_rtde`` holds the
+GIL, so the mock, served by its own child process, is driven from this one) and has its own
+address in 127.0.0.160-169. Mock event times are ``time.monotonic()`` (shared by processes).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rtde_control")
+
+from semiactive import config  # noqa: E402
+from semiactive.mock.controller import MockUR  # noqa: E402
+from semiactive.recorder import read_csv  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+BALLOON = ROOT / "config" / "balloon.yaml"
+
+
+def _env() -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT / "src") + os.pathsep + env.get("PYTHONPATH", "")
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def _argv(host: str, out: Path, *sets: str, yes: bool = True) -> list[str]:
+    argv = [sys.executable, "-m", "semiactive.cli", "run", str(BALLOON), "--robot", host,
+            "--out", str(out)]
+    for s in sets:
+        argv += ["--set", s]
+    return argv + (["--yes"] if yes else [])
+
+
+def _cli(host, out, *sets, yes=True, stdin="", timeout=30.0):
+    t0 = time.monotonic()
+    p = subprocess.run(_argv(host, out, *sets, yes=yes), input=stdin, capture_output=True,
+                       text=True, timeout=timeout, env=_env(), cwd=out.parent)
+    return p, time.monotonic() - t0
+
+
+def _popen(host, out, *sets):
+    return subprocess.Popen(_argv(host, out, *sets), stdin=subprocess.DEVNULL,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=_env(), cwd=out.parent)
+
+
+def _summary(out: Path) -> dict:
+    return json.loads((out / "summary.json").read_text())
+
+
+def _cfg(*sets):
+    return config.load(BALLOON, list(sets))
+
+
+def _no_traceback(err: str) -> None:
+    assert "Traceback" not in err, err
+
+
+# ----------------------------------------------------------------- (a) SIGINT / SIGTERM
+@pytest.mark.parametrize("sig,host", [(signal.SIGINT, "127.0.0.160"),
+                                      (signal.SIGTERM, "127.0.0.161")],
+                         ids=["SIGINT", "SIGTERM"])
+def test_signal_mid_trial_stops_robot_and_writes_summary(tmp_path, sig, host):
+    sets = ("trial.duration=3.0",)
+    out = tmp_path / "trial"
+    with MockUR(_cfg(*sets), host=host, sensor="udp") as mock:
+        p = _popen(host, out, *sets)
+        try:
+            first = mock.wait_event("speedL", timeout=15.0)
+            assert first is not None, "the trial never moved"
+            time.sleep(max(0.0, first["t"] + 1.5 - time.monotonic()))  # in contact by now
+            t_sig = time.monotonic()
+            p.send_signal(sig)
+            _, err = p.communicate(timeout=25.0)
+        finally:
+            if p.poll() is None:
+                p.kill()
+                p.communicate()
+        stops = [e["t"] for e in mock.events_named("speedStop") if e["t"] >= t_sig]
+        moves_before = [e for e in mock.events_named("speedL") if e["t"] < t_sig]
+    assert p.returncode == 1, err
+    _no_traceback(err)
+    s = _summary(out)
+    assert s["stop_reason"] == "interrupted"
+    assert s["signal"] == sig.name
+    assert moves_before, "the signal arrived before any motion"
+    assert stops and stops[0] - t_sig <= 0.1, f"speedStop {stops[:1]} after the signal"
+    assert (out / "trial.json").is_file()
+    cols = read_csv(out / "trial.csv")
+    assert 5 in set(cols["phase"].astype(int).tolist())  # the stopped row is recorded
+
+
+# ----------------------------------------------------------------- (b) kill -9
+def test_kill9_leaves_trial_csv_readable_to_the_last_100ms(tmp_path):
+    sets = ("trial.duration=3.0",)
+    host = "127.0.0.162"
+    out = tmp_path / "trial"
+    with MockUR(_cfg(*sets), host=host, sensor="udp") as mock:
+        p = _popen(host, out, *sets)
+        try:
+            first = mock.wait_event("speedL", timeout=15.0)
+            assert first is not None, "the trial never moved"
+            time.sleep(max(0.0, first["t"] + 1.6 - time.monotonic()))
+            t_kill = time.monotonic()
+            p.kill()  # SIGKILL: no handler, no finally
+            p.communicate(timeout=10.0)
+        finally:
+            if p.poll() is None:
+                p.kill()
+                p.communicate()
+        # the robot side: the RTDE watchdog ends the program once commands stop
+        wd = mock.wait_event("watchdog", timeout=2.0, after=t_kill)
+    assert p.returncode == -signal.SIGKILL
+    assert not (out / "summary.json").exists()
+    t0 = json.loads((out / "trial.json").read_text())["t0_monotonic"]  # written at the start
+    cols = read_csv(out / "trial.csv")
+    ts = cols["timestamp"]
+    assert ts.size > 100
+    assert np.all(np.diff(ts) > 0), "rows out of order or duplicated"
+    assert np.all(np.isfinite(ts))
+    lag = (t_kill - t0) - ts[-1]
+    assert lag <= 0.1, f"last readable row {lag * 1000:.0f} ms before the kill"
+    assert {1, 2} <= set(cols["phase"].astype(int).tolist())
+    assert wd is not None and wd["t"] - t_kill < 1.0, "the watchdog did not stop the program"
+
+
+# ----------------------------------------------------------------- (c) refusals
+def test_usb_without_sensitivities_refused_before_connecting(tmp_path):
+    host = "127.0.0.163"
+    with MockUR(_cfg(), host=host, sensor="none") as mock:
+        p, dt = _cli(host, tmp_path / "trial", "sensor.kind=usb",
+                     "sensor.serial_port=/dev/ttyACM0")
+        connects = mock.events_named("connect")
+        moves = mock.events_named("speedL")
+    assert p.returncode == 2
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "sensor.sensitivities" in lines[0], p.stderr
+    assert not connects and not moves  # refused before even connecting
+    assert not (tmp_path / "trial").exists()
+
+
+def test_unreachable_host_refused_fast(tmp_path):
+    p, dt = _cli("127.0.0.164", tmp_path / "trial")
+    assert p.returncode == 2
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "127.0.0.164" in lines[0] and "cannot connect" in lines[0]
+    assert dt < 5.0
+
+
+def test_silent_host_refused_within_the_connect_timeout(tmp_path):
+    """A peer that accepts TCP but never speaks RTDE (another device, a booting controller):
+    ur_rtde's constructor would block for ever; the RTDE probe refuses it in ~2 s."""
+    host = "127.0.0.165"
+    socks, conns, stop = [], [], threading.Event()
+    for port in (30004, 29999, 30003):
+        s = socket.socket()
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        s.bind((host, port))
+        s.listen(4)
+        s.settimeout(0.1)
+        socks.append(s)
+
+    def accept():
+        while not stop.is_set():
+            for s in socks:
+                try:
+                    conns.append(s.accept()[0])
+                except OSError:
+                    pass
+
+    th = threading.Thread(target=accept, daemon=True)
+    th.start()
+    try:
+        p, dt = _cli(host, tmp_path / "trial", timeout=20.0)
+    finally:
+        stop.set()
+        th.join(2.0)
+        for s in socks + conns:
+            s.close()
+    assert p.returncode == 2
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "no RTDE answer" in lines[0], p.stderr
+    assert dt < 6.0
+
+
+# ----------------------------------------------------------------- (d) plan + confirmation
+def test_plan_then_no_or_eof_aborts_without_motion(tmp_path):
+    host = "127.0.0.166"
+    with MockUR(_cfg(), host=host, sensor="udp") as mock:
+        answers = {}
+        for name, stdin in (("no", "n\n"), ("eof", "")):
+            answers[name] = _cli(host, tmp_path / name, yes=False, stdin=stdin)[0]
+        moves = mock.events_named("speedL")
+        watchdog = mock.events_named("setWatchdog")
+    assert not moves and not watchdog, "the robot was commanded without a confirmation"
+    for name, p in answers.items():
+        assert p.returncode == 2, (name, p.stderr)
+        err = p.stderr
+        for text in ("axis [0, 0, -1]", "approach 0.03 m/s", "F_d 10 N", "force 40 N",
+                     "speed 0.25 m/s", f"robot {host}", f"udp {host}:49152", "[y/N]"):
+            assert text in err, (name, text, err)
+        assert "not confirmed" in err.strip().splitlines()[-1]
+        _no_traceback(err)
+        assert not (tmp_path / name).exists()
+
+
+# ----------------------------------------------------------------- (d)+(e) a confirmed trial
+def test_confirmed_trial_progress_and_return_to_start(tmp_path):
+    host = "127.0.0.167"
+    sets = ("trial.duration=1.5",)
+    with MockUR(_cfg(*sets), host=host, sensor="udp") as mock:
+        start = np.array(mock.tcp_pose()[:3])
+        p, _ = _cli(host, tmp_path / "trial", *sets, yes=False, stdin="y\n")
+        time.sleep(0.3)  # speedStop ramp and stopScript have settled
+        end = np.array(mock.tcp_pose()[:3])
+        moves = mock.events_named("speedL")
+    assert p.returncode == 0, p.stderr
+    assert moves
+    summary = json.loads(p.stdout)  # stdout: the summary JSON only
+    assert summary["stop_reason"] == "completed" and summary["retracted"] is True
+    assert np.linalg.norm(end - start) <= 1e-3, f"TCP {1000 * (end - start)} mm from start"
+    # live progress at a human rate: a line every ~0.5 s, trial time and phase in each
+    stamps = [float(line.split("]")[0].strip("[ s")) for line in p.stderr.splitlines()
+              if line.startswith("[") and " s] " in line]
+    assert len(stamps) >= 5, p.stderr
+    gaps = np.diff(stamps)
+    assert np.all(gaps >= 0.4) and np.all(gaps <= 1.0), gaps
+    assert "completed: trial folder" in p.stderr
+
+
+# ----------------------------------------------------------------- (e) no retract when unsafe
+def test_no_retract_motion_after_sensor_stall(tmp_path):
+    host = "127.0.0.168"
+    sets = ("trial.duration=1.5",)
+    with MockUR(_cfg(*sets), host=host, faults=["sensor-stall@1.6"], sensor="udp") as mock:
+        p, _ = _cli(host, tmp_path / "trial", *sets)
+        fired = mock.events_named("fault")
+        stops = mock.events_named("speedStop")
+        moves = mock.events_named("speedL")
+    assert p.returncode == 1, p.stderr
+    s = _summary(tmp_path / "trial")
+    assert s["stop_reason"] == "sensor_stale" and s["retracted"] is False
+    assert fired and stops
+    stop_t = min(e["t"] for e in stops if e["t"] >= fired[0]["t"])
+    late = [e for e in moves if e["t"] > stop_t]
+    assert not late, f"{len(late)} speedL after the stop (retract?)"
+    phases = set(read_csv(tmp_path / "trial" / "trial.csv")["phase"].astype(int).tolist())
+    assert 3 not in phases
