@@ -102,7 +102,8 @@ class SafetyConfig:
     speed_clamp_cycles: int = _f(50, "consecutive clamped cycles before speed_limit", lo=1)
     max_penetration: float = _f(0.05, "max travel beyond the detected surface [m]", gt=0.0)
     max_travel: float = _f(0.2, "max travel from the start pose along the axis [m]", gt=0.0)
-    stale_periods: int = _f(3, "sensor_stale after this many periods without a new sample", lo=1)
+    stale_periods: int = _f(3, "sensor_stale after this many periods without a new sample "
+                            "(and at least as many sensor periods and 15 ms)", lo=1)
     invalid_samples: int = _f(3, "sensor_invalid after this many bad samples in a row", lo=1)
     overrun_cycles: int = _f(5, "overrun after this many late cycles in a row", lo=1)
 

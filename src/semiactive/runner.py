@@ -227,6 +227,19 @@ def _ask(question: str) -> bool:
     return line.strip().lower() in ("y", "yes")
 
 
+def _failure_reason(robot, wait: float = 0.03) -> str:
+    """Why a command failed: a protective stop if the robot's status says so, else a lost
+    robot. The control interface can learn that the program stopped a packet or two before
+    the receive stream delivers the safety bits, so watch the status for up to ``wait`` [s]
+    (the robot is not executing commands meanwhile)."""
+    end = time.monotonic() + wait
+    st = robot.read()
+    while not st.protective_stop and time.monotonic() < end:
+        time.sleep(0.002)
+        st = robot.read()
+    return safety.PROTECTIVE_STOP if st.protective_stop else safety.ROBOT_DISCONNECTED
+
+
 def run_trial(cfg: Config, host: str, out_dir: str | Path | None = None, confirm: bool = False,
               progress: bool = True, echo: bool = True) -> tuple[int, dict]:
     """Run one trial on the robot at ``host``; write ``out_dir``. Returns (exit code, summary).
@@ -404,9 +417,7 @@ def _run(cfg: Config, robot: URBackend, sensor, out: Path, period: float, progre
                     stop_reason = pipe.stop_reason
                     break
                 if not robot.speed_l(res.v_cmd):
-                    st2 = robot.read()
-                    pipe.stop(safety.PROTECTIVE_STOP if st2.protective_stop
-                              else safety.ROBOT_DISCONNECTED)
+                    pipe.stop(_failure_reason(robot))
                 rec.write(_row(t, st.pose, st.speed, wb, axis_l, res.v_cmd, s, sdot, f,
                                res, fd, age, dus))
                 if progress and now - last_progress >= PROGRESS_INTERVAL:

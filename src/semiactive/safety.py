@@ -23,6 +23,9 @@ INTERRUPTED = "interrupted"
 OVERRUN = "overrun"
 INTERNAL_ERROR = "internal_error"
 
+#: shortest sensor silence that counts as stale [s]
+STALE_FLOOR = 0.015
+
 #: reasons after which the robot must not be moved again (no retract)
 NO_RETRACT = frozenset({PROTECTIVE_STOP, ROBOT_DISCONNECTED, FORCE_LIMIT, INTERNAL_ERROR,
                         SENSOR_INVALID, SENSOR_STALE, WORKSPACE})
@@ -63,14 +66,19 @@ class Limits:
     stale_periods: int
     invalid_samples: int
     overrun_cycles: int
-    period: float  # control period [s]
+    period: float      # control period [s]
+    stale_time: float  # no new force sample for longer than this is sensor_stale [s]
 
     @classmethod
     def from_config(cls, cfg) -> Limits:  # cfg: Config
         s = cfg.safety
+        period = 1.0 / cfg.trial.rate_hz
+        # stale_periods control periods, but never less than that many sensor periods nor
+        # STALE_FLOOR: at 500 Hz three periods (6 ms) trip on ordinary scheduling noise
+        stale = max(s.stale_periods * period, s.stale_periods / cfg.sensor.rate_hz, STALE_FLOOR)
         return cls(s.max_force, s.max_speed, s.speed_clamp_cycles, s.max_penetration,
                    s.max_travel, s.stale_periods, s.invalid_samples, s.overrun_cycles,
-                   1.0 / cfg.trial.rate_hz)
+                   period, stale)
 
 
 class Supervisor:
@@ -114,7 +122,7 @@ class Supervisor:
                 return SENSOR_INVALID
         if self._last_new_t is None:
             self._last_new_t = m.t
-        if m.t - self._last_new_t > lim.stale_periods * lim.period + 1e-9:
+        if m.t - self._last_new_t > lim.stale_time + 1e-9:
             return SENSOR_STALE
         if valid and abs(m.force) > lim.max_force:
             return FORCE_LIMIT

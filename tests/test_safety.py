@@ -1,0 +1,61 @@
+"""Supervisor: every stop has a named reason; the stale-sensor threshold."""
+
+import math
+
+from semiactive import safety
+from semiactive.config import load
+from semiactive.safety import Limits, Measurement, Supervisor
+
+
+def sup(*overrides):
+    return Supervisor(Limits.from_config(load("config/balloon.yaml", list(overrides))))
+
+
+def feed(s, n, t0=0.0, dt=0.01, force_t=None, **kw):
+    reason = None
+    for i in range(n):
+        t = t0 + i * dt
+        ft = t if force_t is None else force_t
+        reason = s.check(Measurement(t, 0.0, 0.0, kw.get("force", 0.0), ft,
+                                     kw.get("valid", True)), None)
+        if reason:
+            return reason
+    return reason
+
+
+def test_stale_threshold_has_a_floor_at_high_rates():
+    lim = Limits.from_config(load("config/balloon.yaml", ["trial.rate_hz=500",
+                                                          "sensor.rate_hz=1000"]))
+    assert math.isclose(lim.stale_time, safety.STALE_FLOOR)
+    lim = Limits.from_config(load("config/balloon.yaml"))
+    assert math.isclose(lim.stale_time, 0.03)  # 3 periods of 10 ms
+
+
+def test_sensor_stale_after_the_threshold_only():
+    s = sup()
+    assert feed(s, 3, force_t=0.0) is None                 # 20 ms without a new sample
+    assert feed(s, 3, t0=0.03, force_t=0.0) == safety.SENSOR_STALE
+
+
+def test_named_reasons():
+    assert feed(sup(), 1, force=100.0) == safety.FORCE_LIMIT
+    assert feed(sup(), 3, valid=False) == safety.SENSOR_INVALID
+    s = sup()
+    assert s.check(Measurement(0.0, 0.5, 0.0, 0.0, 0.0), None) == safety.WORKSPACE
+    s = sup()
+    assert s.check(Measurement(0.0, 0.0, 0.0, 0.0, 0.0, protective_stop=True),
+                   None) == safety.PROTECTIVE_STOP
+    assert sup().check(Measurement(0.0, 0.0, 0.0, 0.0, 0.0, robot_ok=False),
+                       None) == safety.ROBOT_DISCONNECTED
+    s = sup()
+    s.check(Measurement(1.0, 0.0, 0.0, 0.0, 1.0), None)
+    assert s.check(Measurement(0.5, 0.0, 0.0, 0.0, 1.0), None) == safety.INTERNAL_ERROR
+
+
+def test_speed_clamp_then_speed_limit():
+    s = sup("safety.speed_clamp_cycles=3")
+    assert s.clamp(0.1) == (0.1, None)
+    assert s.clamp(1.0) == (0.25, None)
+    assert s.clamp(-1.0) == (-0.25, None)
+    assert s.clamp(1.0) == (0.25, safety.SPEED_LIMIT)
+    assert s.clamp(math.nan) == (0.0, safety.INTERNAL_ERROR)
