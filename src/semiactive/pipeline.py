@@ -214,7 +214,7 @@ class ContactPipeline:
         was_contact = self.detector.in_contact
         in_contact = self.detector.update(m.s, force) if force_ok else was_contact
         surface = self.detector.surface
-        self.aligner.push(m.t, m.s, m.sdot)
+        self.aligner.push(m.t if m.state_t is None else m.state_t, m.s, m.sdot)
 
         if in_contact and self.first_contact_t is None:
             self.first_contact_t = m.t

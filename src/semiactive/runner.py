@@ -40,7 +40,9 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__, safety
+from .clock import RemoteClock
 from .config import Config, ConfigError
+from .hardware.optoforce import FILTER_CUTOFF_HZ
 from .hardware.ur_backend import RobotError, URBackend, parse_version
 from .metrics import percentiles, trial_metrics
 from .pipeline import (
@@ -55,6 +57,7 @@ from .pipeline import (
 )
 from .recorder import COLUMNS, CsvRecorder, read_csv, write_json
 from .safety import Measurement
+from .sensor_model import lowpass_delay
 from .sim import _row
 
 EXIT_OK, EXIT_STOPPED, EXIT_REFUSED = 0, 1, 2
@@ -316,7 +319,8 @@ def _run(cfg: Config, robot: URBackend, sensor, out: Path, period: float, progre
     axis_l = axis.tolist()
     rot = np.array(cfg.sensor.rotation, dtype=float)
     proj = -(axis @ rot)  # F = proj . f_sensor[:3]
-    latency = cfg.sensor.latency
+    # a sample is dated at receive time minus the sensor's latency and its filter's delay
+    latency = cfg.sensor.latency + lowpass_delay(FILTER_CUTOFF_HZ.get(cfg.sensor.filter_code))
     fd = cfg.controller.force_setpoint
     estimator = build_estimator(cfg)
     sigs.deferred = True  # from here on a signal is a flag: the loop stops the robot
@@ -336,6 +340,8 @@ def _run(cfg: Config, robot: URBackend, sensor, out: Path, period: float, progre
     last_progress = 0.0
     stopped_sent = False
     speedstop_t = None
+
+    robot_clock = RemoteClock()  # controller timestamp -> host time of each robot state
 
     def measure(st, sample):
         s = float((np.array(st.pose[:3]) - start_pose) @ axis)
@@ -367,6 +373,8 @@ def _run(cfg: Config, robot: URBackend, sensor, out: Path, period: float, progre
                 last_counter = sample.counter
                 acc.append(np.asarray(sample.wrench, dtype=float))
             st = robot.read()
+            if math.isfinite(st.timestamp):
+                robot_clock.update(st.timestamp, st.t_host)
             if not st.connected or st.protective_stop:
                 stop_reason = safety.PROTECTIVE_STOP if st.protective_stop \
                     else safety.ROBOT_DISCONNECTED
@@ -402,8 +410,11 @@ def _run(cfg: Config, robot: URBackend, sensor, out: Path, period: float, progre
                 sample = sensor.latest()
                 s, sdot, f, ft, ok, wb, age = measure(st, sample)
                 t = now - t0
+                state_t = robot_clock.update(st.timestamp, st.t_host) - t0 \
+                    if math.isfinite(st.timestamp) else t
                 m = Measurement(t, s, sdot, f, ft, ok, robot_ok=st.connected
-                                and st.program_running, protective_stop=st.protective_stop)
+                                and st.program_running, protective_stop=st.protective_stop,
+                                state_t=state_t)
                 c0 = time.perf_counter_ns()
                 res = pipe.step(m)
                 dus = (time.perf_counter_ns() - c0) / 1000.0

@@ -41,7 +41,9 @@ class Measurement:
     force_t: when that force was measured [s], same clock (receive time minus the sensor's
     latency); force_valid: the sensor's status, checksum and finiteness were fine;
     robot_ok: connected and program running; protective_stop: the robot's safety system
-    stopped it (protective or emergency stop).
+    stopped it (protective or emergency stop); state_t: when the robot state (s, sdot) was
+    measured [s], same clock (None: at ``t``). ``state_t`` and ``force_t`` let the estimator
+    compare position and force at the same instant.
     """
 
     t: float
@@ -52,6 +54,7 @@ class Measurement:
     force_valid: bool = True
     robot_ok: bool = True
     protective_stop: bool = False
+    state_t: float | None = None
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,12 @@ from dataclasses import dataclass
 import numpy as np
 
 
+def lowpass_delay(cutoff_hz: float | None) -> float:
+    """Low-frequency group delay [s] of a first-order low-pass with cut-off ``cutoff_hz``
+    (its time constant); 0 without a filter."""
+    return 1.0 / (2.0 * math.pi * cutoff_hz) if cutoff_hz else 0.0
+
+
 @dataclass(frozen=True)
 class ForceReading:
     """One received sample: t_measured, t_received [s], force [N], counter."""
@@ -34,7 +40,7 @@ class SimForceSensor:
         self.period = 1.0 / rate_hz
         self.noise_std = noise_std
         self.bias = bias
-        self.tau = 1.0 / (2.0 * math.pi * lowpass_hz) if lowpass_hz else 0.0
+        self.tau = lowpass_delay(lowpass_hz)
         self.latency = latency
         self._rng = np.random.default_rng(seed)
         self._next_sample = phase

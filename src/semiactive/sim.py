@@ -30,7 +30,7 @@ from .environment import make_contact_model
 from .pipeline import PHASE_DONE, PHASE_STOPPED, ContactPipeline, build_estimator
 from .recorder import COLUMNS
 from .safety import Measurement
-from .sensor_model import SimForceSensor
+from .sensor_model import SimForceSensor, lowpass_delay
 from .world import ForceDrivenMass, SpeedLRobot, WorkCell, start_pose_above
 
 START_POSITION = np.array([-0.1, -0.5, 0.3])  # a plausible UR10 TCP position [m], base frame
@@ -91,6 +91,9 @@ def simulate(cfg: Config, seed: int | None = None, max_time: float | None = None
                             sc.latency, phase=float(rng.uniform(0.0, 1.0 / sc.rate_hz)),
                             seed=int(rng.integers(2**31)))
     pos_noise = env_cfg.position_noise
+    # the pipeline dates a force sample as a real system can: receive time minus the
+    # sensor's configured latency and filter delay
+    f_delay = sc.latency + lowpass_delay(sc.lowpass_hz)
     fd = cfg.controller.force_setpoint
     t_end = max_sim_time(cfg) if max_time is None else max_time
     rows: list[list[float]] = []
@@ -113,7 +116,7 @@ def simulate(cfg: Config, seed: int | None = None, max_time: float | None = None
             s = plant.x - x_start
             sdot = plant.v
             f = reading.force if reading is not None else 0.0
-            f_t = reading.t_measured if reading is not None else -math.inf
+            f_t = reading.t_received - f_delay if reading is not None else -math.inf
             m = Measurement(t, s + (rng.normal(0.0, pos_noise) if pos_noise else 0.0), sdot, f,
                             f_t, reading is not None)
             t0 = perf()
@@ -175,8 +178,8 @@ def simulate(cfg: Config, seed: int | None = None, max_time: float | None = None
         if pos_noise:
             s += float(rng.normal(0.0, pos_noise))
         f = reading.force if reading is not None else 0.0
-        f_t = reading.t_measured if reading is not None else -math.inf
-        m = Measurement(t, s, sdot, f, f_t, reading is not None)
+        f_t = reading.t_received - f_delay if reading is not None else -math.inf
+        m = Measurement(t, s, sdot, f, f_t, reading is not None, state_t=t_tick)
         t0 = perf()
         res = pipe.step(m)
         dn = perf() - t0
