@@ -34,22 +34,10 @@ def _load(args) -> Config:
     return load(args.config, overrides + (getattr(args, "set", None) or []))
 
 
-def _versions() -> dict:
-    import importlib.metadata as md
-
-    out = {"semiactive": __version__, "python": sys.version.split()[0]}
-    for name in ("numpy", "scipy", "ur_rtde", "pyyaml", "matplotlib", "pyserial"):
-        try:
-            out[name] = md.version(name)
-        except md.PackageNotFoundError:
-            out[name] = None
-    return out
-
-
 def write_sim_trial(cfg: Config, result, out: Path, plot: bool = True) -> dict:
     """Write trial.csv, trial.json, summary.json (and trial.png) for a simulation."""
     from .metrics import percentiles, trial_metrics
-    from .recorder import CsvRecorder, write_json
+    from .recorder import CsvRecorder, package_versions, write_json
 
     out.mkdir(parents=True, exist_ok=True)
     with CsvRecorder(out / "trial.csv") as rec:
@@ -64,7 +52,7 @@ def write_sim_trial(cfg: Config, result, out: Path, plot: bool = True) -> dict:
                        "step_us_p99": p99}
     write_json(out / "summary.json", summary)
     write_json(out / "trial.json", {"config": cfg.to_dict(), "config_name": cfg.name,
-                                    "versions": _versions(), "truth": result.truth})
+                                    "versions": package_versions(), "truth": result.truth})
     if plot:
         from .plots import plot_trial
 

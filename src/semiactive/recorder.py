@@ -82,6 +82,22 @@ class CsvRecorder:
         self.close()
 
 
+def package_versions() -> dict[str, str | None]:
+    """Versions of Python, this package and the libraries a trial depends on (trial.json)."""
+    import importlib.metadata as md
+    import platform
+
+    from . import __version__
+
+    out: dict[str, str | None] = {"python": platform.python_version(), "semiactive": __version__}
+    for name in ("ur_rtde", "numpy", "scipy", "pyyaml", "pyserial", "matplotlib"):
+        try:
+            out[name] = md.version(name)
+        except md.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
 def write_json(path: str | Path, data: Any) -> None:
     """Write ``data`` as indented JSON atomically (temp file + rename); inf/nan become null."""
     p = Path(path)

@@ -26,7 +26,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import platform
 import random
 import signal
 import socket
@@ -39,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, safety
+from . import safety
 from .clock import RemoteClock
 from .config import Config, ConfigError
 from .hardware.optoforce import FILTER_CUTOFF_HZ
@@ -55,7 +54,7 @@ from .pipeline import (
     ContactPipeline,
     build_estimator,
 )
-from .recorder import COLUMNS, CsvRecorder, read_csv, write_json
+from .recorder import COLUMNS, CsvRecorder, package_versions, read_csv, write_json
 from .safety import Measurement
 from .sensor_model import lowpass_delay
 from .sim import _row
@@ -116,21 +115,6 @@ def open_sensor(cfg: Config, robot_host: str):
     except (OSError, TimeoutError, ValueError) as e:
         raise ValueError(f"sensor ({sc.kind}): {e}") from None
     return drv
-
-
-def _versions() -> dict:
-    out = {"python": platform.python_version(), "semiactive": __version__}
-    try:
-        from importlib.metadata import version
-
-        for pkg in ("ur_rtde", "numpy", "scipy", "pyyaml", "pyserial"):
-            try:
-                out[pkg] = version(pkg)
-            except Exception:  # noqa: BLE001 - not installed
-                out[pkg] = None
-    except ImportError:  # pragma: no cover
-        pass
-    return out
 
 
 class _Signals:
@@ -304,7 +288,7 @@ def run_trial(cfg: Config, host: str, out_dir: str | Path | None = None, confirm
 
 
 def _trial_json(cfg: Config, robot: URBackend, sensor, t0: float, bias) -> dict:
-    return {"config_name": cfg.name, "config": cfg.to_dict(), "versions": _versions(),
+    return {"config_name": cfg.name, "config": cfg.to_dict(), "versions": package_versions(),
             "t0_monotonic": t0,  # time.monotonic() at trial.csv timestamp 0 (this host)
             "robot": {"host": robot.host, "controller_version": robot.controller_version,
                       "commands_failed": robot.commands_failed},
