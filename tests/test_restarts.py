@@ -1,0 +1,197 @@
+"""Restarts: the mock controller restarted mid-trial, and trials back to back in one process.
+
+* The mock (``MockUR``, a child process) is stopped during the hold and a new one started on
+  the same address: the trial (in its own process, as ``semiactive run`` would be) stops with
+  ``robot_disconnected``, exits cleanly, and the next trial against the new mock completes.
+* Two trials through the Python API ``run_trial`` in this process leave no thread
+  (``threading.enumerate()``) and no file descriptor (``/proc/self/fd``) behind.
+
+Addresses are 127.0.1.x: ``runner.free_loopback`` hands out 127.0.0.100-250 to concurrent
+tests, which could take the address while the mock is down between stop and restart.
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("rtde_control")
+
+from semiactive import config  # noqa: E402
+from semiactive.mock.controller import MockUR  # noqa: E402
+from semiactive.recorder import read_csv  # noqa: E402
+from semiactive.runner import run_trial  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+BALLOON = ROOT / "config" / "balloon.yaml"
+# no prompt, no progress, no echo, whichever of these keywords run_trial has
+QUIET = {k: v for k, v in {"confirm": False, "progress": False, "echo": False}.items()
+         if k in inspect.signature(run_trial).parameters}
+
+_CHILD = """
+import json, sys
+from semiactive import config
+from semiactive.runner import run_trial
+a = json.loads(sys.argv[1])
+cfg = config.from_dict(a["config"], "balloon")
+code, summary = run_trial(cfg, a["host"], a["out"], **a["kw"])
+sys.exit(code)
+"""
+
+
+def _spawn(cfg, host, out) -> subprocess.Popen:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT / "src") + os.pathsep + env.get("PYTHONPATH", "")
+    arg = json.dumps({"config": cfg.to_dict(), "host": host, "out": str(out), "kw": QUIET})
+    return subprocess.Popen([sys.executable, "-c", _CHILD, arg], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+
+
+def _summary(out) -> dict:
+    return json.loads((Path(out) / "summary.json").read_text())
+
+
+def _early(proc, out) -> str:
+    """Why the trial ended before the test could act (for the failure message)."""
+    _, err = proc.communicate()
+    p = Path(out) / "summary.json"
+    return f"exit {proc.returncode}: {p.read_text() if p.exists() else ''} {err}"
+
+
+def _in_contact(out) -> bool:
+    p = Path(out) / "trial.csv"
+    if not p.exists():
+        return False
+    try:
+        return bool((read_csv(p)["phase"] == 2).any())
+    except Exception:  # noqa: BLE001 - a row being written
+        return False
+
+
+def test_mock_restarted_mid_trial(tmp_path):
+    host = "127.0.1.221"
+    cfg = config.load(BALLOON, ["trial.duration=8"])
+    mock = MockUR(cfg, host=host, sensor="udp")
+    mock.start()
+    try:
+        out = tmp_path / "cut"
+        proc = _spawn(cfg, host, out)
+        deadline = time.monotonic() + 20.0
+        while not _in_contact(tmp_path / "cut") and time.monotonic() < deadline:
+            assert proc.poll() is None, _early(proc, out)
+            time.sleep(0.05)
+        assert _in_contact(tmp_path / "cut")
+        time.sleep(0.3)
+        t_cut = time.monotonic()
+        mock.stop()
+        mock = MockUR(cfg, host=host, sensor="udp")  # same address, fresh controller
+        mock.start()
+        _, err = proc.communicate(timeout=30)
+        t_exit = time.monotonic()
+        assert proc.returncode == 1, err
+        assert "Traceback" not in err, err
+        s = _summary(tmp_path / "cut")
+        assert s["stop_reason"] == "robot_disconnected", s
+        assert s["retracted"] is False  # never moved again after a lost robot
+        assert t_exit - t_cut < 15.0
+        # the new controller was never commanded by the dying run
+        assert not mock.events_named("speedL")
+        # the next run against the restarted mock succeeds
+        cfg2 = config.load(BALLOON, ["trial.duration=1.0"])
+        proc2 = _spawn(cfg2, host, tmp_path / "next")
+        _, err2 = proc2.communicate(timeout=60)
+        assert proc2.returncode == 0, err2
+        assert _summary(tmp_path / "next")["stop_reason"] == "completed"
+    finally:
+        for p in [v for k, v in locals().items() if k in ("proc", "proc2")]:
+            if p.poll() is None:
+                p.kill()
+                p.communicate()
+        mock.stop()
+
+
+def _fds() -> set[str]:
+    return set(os.listdir("/proc/self/fd"))
+
+
+def _threads() -> set[str]:
+    return {f"{t.name}:{t.ident}" for t in threading.enumerate()}
+
+
+def test_back_to_back_trials_leave_nothing_behind(tmp_path):
+    host = "127.0.1.222"
+    cfg = config.load(BALLOON, ["trial.duration=0.5"])
+    with MockUR(cfg, host=host, sensor="udp") as mock:
+        fds0, th0 = _fds(), _threads()
+        tasks0 = len(os.listdir("/proc/self/task"))
+        for k in range(2):
+            code, summary = run_trial(cfg, mock.host, tmp_path / f"t{k}", **QUIET)
+            assert code == 0, summary
+            assert summary["stop_reason"] == "completed"
+        time.sleep(0.2)  # let joined threads finish unwinding
+        leaked_fds = {fd: os.readlink(f"/proc/self/fd/{fd}") for fd in _fds() - fds0
+                      if os.path.exists(f"/proc/self/fd/{fd}")}
+        leaked_threads = _threads() - th0
+        tasks1 = len(os.listdir("/proc/self/task"))
+    assert not leaked_threads, leaked_threads
+    assert not leaked_fds, leaked_fds
+    assert tasks1 <= tasks0, (tasks0, tasks1)  # no native (ur_rtde) thread either
+
+
+def test_sigint_mid_trial_stops_and_leaves_the_robot_still(tmp_path):
+    """Operator interrupt during the hold: speedStop within 60 ms of the signal, exit 1 with
+    ``interrupted``, a clean exit, and the robot at rest afterwards. (The retract that follows
+    is not asserted: see the report, a blocking speedStop can outlast the 50 ms watchdog.)"""
+    import signal
+
+    host = "127.0.1.223"
+    cfg = config.load(BALLOON, ["trial.duration=8"])
+    with MockUR(cfg, host=host, sensor="udp") as mock:
+        out = tmp_path
+        proc = _spawn(cfg, host, out)
+        deadline = time.monotonic() + 20.0
+        while not _in_contact(tmp_path) and time.monotonic() < deadline:
+            assert proc.poll() is None, _early(proc, out)
+            time.sleep(0.05)
+        time.sleep(0.3)
+        t_sig = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+        stops = [e["t"] - t_sig for e in mock.events_named("speedStop") if e["t"] >= t_sig]
+        time.sleep(0.3)
+        speed = float(abs(mock.tcp_speed()).max())
+    assert proc.returncode == 1, err
+    assert "Traceback" not in err, err
+    s = _summary(tmp_path)
+    assert s["stop_reason"] == "interrupted"
+    assert stops and stops[0] <= 0.060, stops
+    assert speed < 1e-6
+
+
+class _LostControl:
+    """An RTDEControlInterface whose controller vanished: what ur_rtde 1.6.5 does then."""
+
+    def isConnected(self) -> bool:  # noqa: N802 - ur_rtde's name
+        return False
+
+    def speedL(self, *a) -> bool:  # noqa: N802
+        raise RuntimeError("Timeout connecting to UR dashboard server.")
+
+
+@pytest.mark.xfail(strict=True, reason="bug: URBackend.speed_l lets ur_rtde's RuntimeError "
+                   "through (hardware/ur_backend.py speed_l): a lost controller ends the trial "
+                   "as internal_error with a traceback instead of robot_disconnected")
+def test_speed_l_to_a_vanished_controller_returns_false():
+    from semiactive.hardware.ur_backend import URBackend
+
+    b = URBackend("127.0.1.224", 100.0, config.load(BALLOON).robot)
+    b.rtde_c = _LostControl()
+    assert b.speed_l(0.01) is False
