@@ -155,8 +155,6 @@ def test_wrong_value_names_exactly_that_key(dotted, value):
         assert any(k in msg for k in DOTTED) or dotted in msg, msg
 
 
-@pytest.mark.xfail(strict=True, reason="bug: config._coerce float(int) OverflowError for "
-                   "integers beyond float range (config.py:251)")
 @pytest.mark.parametrize("override", ["controller.mass=1" + "0" * 400,
                                       "sensor.rotation=[[1" + "0" * 400 + ", 0, 0], "
                                       "[0, 1, 0], [0, 0, 1]]"])
@@ -165,8 +163,6 @@ def test_huge_integer_is_a_config_error(override):
         config.load(BALLOON, [override])
 
 
-@pytest.mark.xfail(strict=True, reason="bug: unknown keys/sections are interpolated raw "
-                   "(config.py:307, :398), so a key with a line break gives a multi-line error")
 @pytest.mark.parametrize("doc", [{"bogus\nsection": {}}, {"controller": {"ma\nss": 1.0}}])
 def test_key_with_newline_is_one_line(doc):
     with pytest.raises(ConfigError) as e:

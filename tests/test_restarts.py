@@ -186,9 +186,6 @@ class _LostControl:
         raise RuntimeError("Timeout connecting to UR dashboard server.")
 
 
-@pytest.mark.xfail(strict=True, reason="bug: URBackend.speed_l lets ur_rtde's RuntimeError "
-                   "through (hardware/ur_backend.py speed_l): a lost controller ends the trial "
-                   "as internal_error with a traceback instead of robot_disconnected")
 def test_speed_l_to_a_vanished_controller_returns_false():
     from semiactive.hardware.ur_backend import URBackend
 

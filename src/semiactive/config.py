@@ -15,6 +15,7 @@ import dataclasses
 import math
 import types
 import typing
+import unicodedata
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -221,6 +222,20 @@ def _attr(key: str) -> str:
     return "lam" if key == "lambda" else key
 
 
+def _name(key: Any) -> str:
+    """A key as it can stand in a one-line message: plain names as they are, others quoted."""
+    text = str(key)
+    if len(text) <= 60 and not any(unicodedata.category(c) in ("Cc", "Zl", "Zp") for c in text):
+        return text
+    return repr(text[:60] + ("..." if len(text) > 60 else ""))
+
+
+def _short(value: Any) -> str:
+    """``repr`` of a value, one line and at most 60 characters."""
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def _coerce(value: Any, tp: Any, where: str) -> Any:
     """Check ``value`` against annotation ``tp`` (as a string or type)."""
     if isinstance(tp, str):
@@ -236,7 +251,7 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
     if tp is bool:
         if isinstance(value, bool):
             return value
-        raise ConfigError(f"{where}: expected true/false, got {value!r}")
+        raise ConfigError(f"{where}: expected true/false, got {_short(value)}")
     if tp is float:
         if isinstance(value, str):  # YAML 1.1 reads 1e5 as a string; accept plain numbers
             text = value.strip().lower()
@@ -248,8 +263,11 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
                 except ValueError:
                     pass
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{where}: expected a number, got {value!r}")
-        v = float(value)
+            raise ConfigError(f"{where}: expected a number, got {_short(value)}")
+        try:
+            v = float(value)
+        except OverflowError:
+            raise ConfigError(f"{where}: number out of range") from None
         if math.isnan(v):
             raise ConfigError(f"{where}: NaN is not allowed")
         return v
@@ -257,15 +275,15 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
         if isinstance(value, bool) or not isinstance(value, int):
             if isinstance(value, float) and value.is_integer():
                 return int(value)
-            raise ConfigError(f"{where}: expected an integer, got {value!r}")
+            raise ConfigError(f"{where}: expected an integer, got {_short(value)}")
         return value
     if tp is str:
         if not isinstance(value, str):
-            raise ConfigError(f"{where}: expected a string, got {value!r}")
+            raise ConfigError(f"{where}: expected a string, got {_short(value)}")
         return value
     if tp is list:
         if not isinstance(value, list):
-            raise ConfigError(f"{where}: expected a list, got {value!r}")
+            raise ConfigError(f"{where}: expected a list, got {_short(value)}")
         return value
     raise ConfigError(f"{where}: unsupported type")  # pragma: no cover
 
@@ -298,11 +316,11 @@ def _build_section(name: str, data: Any, src: str) -> Any:
     if data is None:
         data = {}
     if not isinstance(data, dict):
-        raise ConfigError(f"{src}: {name}: expected a mapping, got {data!r}")
+        raise ConfigError(f"{src}: {name}: expected a mapping, got {_short(data)}")
     fields = {f.name: f for f in dataclasses.fields(cls)}
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
-        where = f"{src}: {name}.{key}"
+        where = f"{src}: {name}.{_name(key)}"
         attr = _attr(str(key))
         if attr not in fields:
             raise ConfigError(f"{where}: unknown key")
@@ -310,7 +328,7 @@ def _build_section(name: str, data: Any, src: str) -> Any:
         v = _coerce(value, f.type, where)
         if f.metadata.get("choices") and v not in f.metadata["choices"]:
             raise ConfigError(f"{where}: must be one of {', '.join(f.metadata['choices'])}, "
-                              f"got {v!r}")
+                              f"got {_short(v)}")
         if isinstance(v, float) and math.isinf(v) and attr != "bv_max" and v > 0 \
                 and name != "safety":
             raise ConfigError(f"{where}: must be finite, got {v}")
@@ -364,15 +382,15 @@ def _validate(cfg: Config, src: str) -> None:
 def parse_override(text: str) -> tuple[str, str, Any]:
     """Parse ``section.key=value`` (value as YAML) into ``(section, key, value)``."""
     if "=" not in text:
-        raise ConfigError(f"--set {text!r}: expected section.key=value")
+        raise ConfigError(f"--set {_short(text)}: expected section.key=value")
     path, raw = text.split("=", 1)
     parts = path.strip().split(".")
     if len(parts) != 2 or not all(parts):
-        raise ConfigError(f"--set {text!r}: expected section.key=value")
+        raise ConfigError(f"--set {_short(text)}: expected section.key=value")
     try:
         value = yaml.safe_load(raw) if raw.strip() else None
     except yaml.YAMLError:
-        raise ConfigError(f"--set {path}: value {raw!r} is not valid YAML") from None
+        raise ConfigError(f"--set {_name(path)}: value {_short(raw)} is not valid YAML") from None
     return parts[0], parts[1], value
 
 
@@ -386,7 +404,7 @@ def from_dict(data: Any, src: str = "<config>", overrides: list[str] | None = No
     for text in overrides or []:
         sec, key, value = parse_override(text)
         if sec not in _SECTION_TYPES:
-            raise ConfigError(f"--set {sec}.{key}: unknown section {sec!r}")
+            raise ConfigError(f"--set {_name(sec)}.{_name(key)}: unknown section {_name(sec)}")
         cur = data.get(sec)
         if cur is None:
             cur = {}
@@ -396,7 +414,7 @@ def from_dict(data: Any, src: str = "<config>", overrides: list[str] | None = No
         data[sec] = cur
     for key in data:
         if key not in _SECTION_TYPES:
-            raise ConfigError(f"{src}: {key}: unknown section")
+            raise ConfigError(f"{src}: {_name(key)}: unknown section")
     sections = {name: _build_section(name, data.get(name), src) for name in _SECTION_TYPES}
     cfg = Config(**sections, name=Path(src).stem)
     _validate(cfg, src)

@@ -269,8 +269,11 @@ class URBackend:
         if c is None:
             return False
         a = self.axis
-        ok = bool(c.speedL([a[0] * v_axis, a[1] * v_axis, a[2] * v_axis, 0.0, 0.0, 0.0],
-                           float(self.cfg.acceleration), float(self.cfg.speedl_time)))
+        try:
+            ok = bool(c.speedL([a[0] * v_axis, a[1] * v_axis, a[2] * v_axis, 0.0, 0.0, 0.0],
+                               float(self.cfg.acceleration), float(self.cfg.speedl_time)))
+        except RuntimeError:  # ur_rtde reconnecting to a controller that went away
+            ok = False
         if not ok:
             self.commands_failed += 1
         return ok
