@@ -74,6 +74,17 @@ def build_estimator(cfg, truth_stiffness: float | None = None):
     return FixedEstimator(lc.z0[0], lc.z0[1])
 
 
+def retract_command(v_prev: float, s: float, sdot: float, speed: float, accel: float,
+                    period: float) -> tuple[float, bool]:
+    """One step of the retract law: ``v = -clip(RETRACT_GAIN * s, speed)`` [m/s], rate-limited
+    to ``accel`` [m/s^2] per ``period`` [s]; also whether the start pose is reached (within
+    0.5 mm and 2 mm/s). ``s``: travel from the start [m]; ``sdot`` its rate."""
+    want = -max(-speed, min(speed, RETRACT_GAIN * s))
+    dv = accel * period
+    v = max(v_prev - dv, min(v_prev + dv, want))
+    return v, abs(s) < 5e-4 and abs(sdot) < 2e-3
+
+
 @dataclass(frozen=True)
 class CycleResult:
     """What one cycle decided; every field is logged.
@@ -269,10 +280,9 @@ class ContactPipeline:
         """Back to the start pose: ``v = -clip(RETRACT_GAIN * s, retract_speed)``, rate-limited
         by ``trial.approach_accel``. Not the paper's law: a first-order, well-damped move."""
         tc = self.cfg.trial
-        want = -max(-tc.retract_speed, min(tc.retract_speed, RETRACT_GAIN * m.s))
-        dv = tc.approach_accel * self.period
-        self.v_cmd = max(self.v_cmd - dv, min(self.v_cmd + dv, want))
-        if abs(m.s) < 5e-4 and abs(m.sdot) < 2e-3 and not in_contact:
+        self.v_cmd, home = retract_command(self.v_cmd, m.s, m.sdot, tc.retract_speed,
+                                           tc.approach_accel, self.period)
+        if home and not in_contact:
             self.phase = PHASE_DONE
             self.stop_reason = safety.COMPLETED
             self.v_cmd = 0.0

@@ -50,9 +50,9 @@ from .pipeline import (
     PHASE_RETRACT,
     PHASE_STOPPED,
     PHASE_ZERO,
-    RETRACT_GAIN,
     ContactPipeline,
     build_estimator,
+    retract_command,
 )
 from .recorder import COLUMNS, CsvRecorder, package_versions, read_csv, write_json
 from .safety import Measurement
@@ -441,10 +441,12 @@ def _run(cfg: Config, robot: URBackend, sensor, out: Path, period: float, progre
             sys.stderr.write("\n")
         # a completed trial has retracted through the pipeline already (trial.retract)
         retracted = stop_reason == safety.COMPLETED and cfg.trial.retract
+        retract_error = None
         try:
             if stop_reason not in safety.NO_RETRACT and stop_reason != safety.COMPLETED:
-                retracted = _retract(cfg, robot, rec, start_pose, axis, axis_l, period,
-                                     t0, estimator, fd, sigs)
+                retract_error = _retract(cfg, robot, rec, start_pose, axis, axis_l, period,
+                                         t0, estimator, fd, sigs)
+                retracted = retract_error is None
         except BaseException as e:  # noqa: BLE001
             robot.speed_stop()
             error = error or f"retract: {e!r}"
@@ -465,6 +467,8 @@ def _run(cfg: Config, robot: URBackend, sensor, out: Path, period: float, progre
     summary["robot"] = robot.host
     summary["controller_version"] = parse_version(robot.controller_version)
     summary["retracted"] = retracted
+    if retract_error:
+        summary["retract_error"] = retract_error
     summary["speedstop_t"] = speedstop_t
     if stop_reason == safety.INTERRUPTED and sigs.first:
         summary["signal"] = signal.Signals(sigs.first).name
@@ -476,10 +480,14 @@ def _run(cfg: Config, robot: URBackend, sensor, out: Path, period: float, progre
 
 
 def _retract(cfg, robot, rec, start_pose, axis, axis_l, period, t0, estimator, fd, sigs
-             ) -> bool:
-    """Back to the start pose after a stop that allows it; logged as phase 3 rows."""
+             ) -> str | None:
+    """Back to the start pose after a stop that allows it; logged as phase 3 rows.
+    Returns None when back at the start, else why not."""
     if not robot.reachable():
-        return False
+        return "robot not reachable"
+    if not robot.read().program_running and not robot.restart_program():
+        # the blocking speedStop can outlast the watchdog, which then ends the program
+        return "control script could not be restarted"
     tc = cfg.trial
     v = 0.0
     sigs.hit = None
@@ -488,24 +496,24 @@ def _retract(cfg, robot, rec, start_pose, axis, axis_l, period, t0, estimator, f
     while time.monotonic() < t_end and not sigs.hit:
         st = robot.read()
         if not st.connected or st.protective_stop:
-            break
+            robot.speed_stop()
+            return "robot lost or protective stop during the retract"
         s = float((np.array(st.pose[:3]) - start_pose) @ axis)
         sdot = float(np.array(st.speed[:3]) @ axis)
-        if abs(s) < 5e-4 and abs(sdot) < 2e-3:
+        v, home = retract_command(v, s, sdot, tc.retract_speed, tc.approach_accel, period)
+        if home:
             robot.speed_stop()
-            return True
-        want = -max(-tc.retract_speed, min(tc.retract_speed, RETRACT_GAIN * s))
-        dv = tc.approach_accel * period
-        v = max(v - dv, min(v + dv, want))
+            return None
         if not robot.speed_l(v):
-            break
+            robot.speed_stop()
+            return "speedL refused during the retract"
         rec.write(_row(time.monotonic() - t0, st.pose, st.speed, [math.nan] * 6, axis_l, v, s,
                        sdot, math.nan, _Row(PHASE_RETRACT, estimator.estimate, v), fd,
                        math.nan, 0.0))
         deadline += period
         time.sleep(max(0.0, deadline - time.monotonic()))
     robot.speed_stop()
-    return False
+    return "interrupted again" if sigs.hit else "timed out"
 
 
 # ---------------------------------------------------------------- mock in another process

@@ -204,6 +204,21 @@ class URBackend:
         self.watchdog_armed = ok
         return ok
 
+    def restart_program(self) -> bool:
+        """Re-upload the control script after the program stopped (e.g. the watchdog expired
+        during a blocking ``speedStop``) and re-arm the watchdog. Never raises."""
+        c = self.rtde_c
+        if c is None:
+            return False
+        try:
+            ok = bool(c.reuploadScript())
+            if ok and self.watchdog_armed:
+                ok = self.arm_watchdog()
+            self._script_stopped = False
+            return ok
+        except RuntimeError:
+            return False
+
     def stop_script(self) -> bool:
         """``stopScript()`` once (before the watchdog would end the program). Never raises."""
         c = self.rtde_c
