@@ -13,6 +13,8 @@ import numpy as np
 from .pipeline import PHASE_CONTACT
 
 BAND = 0.05  # settling band: +/-5 % of F_d
+#: the trial.csv columns :func:`trial_metrics` reads
+METRIC_COLUMNS = ("timestamp", "F", "phase", "in_contact", "k_hat", "b_hat")
 
 
 def percentiles(values, qs=(50, 99)) -> list[float | None]:

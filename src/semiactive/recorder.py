@@ -116,20 +116,30 @@ def _clean(v: Any) -> Any:
     return v
 
 
-def read_csv(path: str | Path) -> dict[str, Any]:
-    """Read a ``trial.csv`` into ``{column: numpy array}``; a torn last line is dropped."""
+def read_csv(path: str | Path, columns: tuple[str, ...] | None = None) -> dict[str, Any]:
+    """Read a ``trial.csv`` into ``{column: numpy array}`` (all columns, or ``columns``); a
+    torn or malformed last line (a crash mid-write) ends the read."""
+    from array import array
+
     import numpy as np
 
     with open(path) as f:
         header = f.readline().strip().split(",")
-        rows = []
+        names = header if columns is None else [c for c in columns if c in header]
+        idx = [header.index(c) for c in names]
+        data = [array("d") for _ in names]
+        n = len(header)
         for line in f:
-            parts = line.rstrip("\n").split(",")
-            if len(parts) != len(header) or not line.endswith("\n"):
+            if not line.endswith("\n"):
+                break
+            parts = line.split(",")
+            if len(parts) != n:
                 break
             try:
-                rows.append([float(p) for p in parts])
+                values = [float(parts[i]) for i in idx]
             except ValueError:
                 break
-    arr = np.array(rows, dtype=float).reshape(-1, len(header))
-    return {name: arr[:, i] for i, name in enumerate(header)}
+            for col, v in zip(data, values):
+                col.append(v)
+    return {name: np.frombuffer(col, dtype=float) if len(col) else np.zeros(0)
+            for name, col in zip(names, data)}

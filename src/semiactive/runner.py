@@ -34,6 +34,7 @@ import sys
 import threading
 import time
 import traceback
+from array import array
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +44,7 @@ from .clock import RemoteClock
 from .config import Config, ConfigError
 from .hardware.optoforce import FILTER_CUTOFF_HZ
 from .hardware.ur_backend import RobotError, URBackend, parse_version
-from .metrics import percentiles, trial_metrics
+from .metrics import METRIC_COLUMNS, percentiles, trial_metrics
 from .pipeline import (
     PHASE_DONE,
     PHASE_NAMES,
@@ -314,8 +315,8 @@ def _run(cfg: Config, robot: URBackend, sensor, out: Path, period: float, progre
     t0 = time.monotonic()
     # written now so that a killed run leaves the configuration and the clock origin
     write_json(out / "trial.json", _trial_json(cfg, robot, sensor, t0, [0.0] * 6))
-    periods: list[float] = []
-    step_us: list[float] = []
+    periods = array("d")  # 8 bytes a cycle: a 30-minute trial holds ~1.4 MB
+    step_us = array("d")
     overruns = 0
     bias = np.zeros(6)
     start = robot.read()
@@ -453,7 +454,7 @@ def _run(cfg: Config, robot: URBackend, sensor, out: Path, period: float, progre
         robot.stop_script()
         rec.close()
 
-    cols = read_csv(out / "trial.csv")
+    cols = read_csv(out / "trial.csv", METRIC_COLUMNS)
     trial_rows = cols["phase"] != PHASE_ZERO
     tc = {k: v[trial_rows] for k, v in cols.items()}
     summary = {"mode": "run", "stop_reason": stop_reason}
