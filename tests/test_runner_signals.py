@@ -265,3 +265,15 @@ def test_no_retract_motion_after_sensor_stall(tmp_path):
     assert not late, f"{len(late)} speedL after the stop (retract?)"
     phases = set(read_csv(tmp_path / "trial" / "trial.csv")["phase"].astype(int).tolist())
     assert 3 not in phases
+
+
+def test_unstable_gains_refused_before_connecting(tmp_path):
+    """`run` refuses what `check` calls unstable; nothing listens on this address."""
+    out = tmp_path / "trial"
+    p = subprocess.run([sys.executable, "-m", "semiactive.cli", "run", str(BALLOON),
+                        "--robot", "127.0.0.169", "--yes", "--out", str(out),
+                        "--set", "controller.bf=3000", "--set", "controller.lambda=0"],
+                       capture_output=True, text=True, timeout=30)
+    assert p.returncode == 2
+    assert "unstable" in p.stderr and "allow_unstable_gains" in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1, p.stderr

@@ -107,6 +107,8 @@ class SafetyConfig:
                             "(and at least as many sensor periods and 15 ms)", lo=1)
     invalid_samples: int = _f(3, "sensor_invalid after this many bad samples in a row", lo=1)
     overrun_cycles: int = _f(5, "overrun after this many late cycles in a row", lo=1)
+    allow_unstable_gains: bool = _f(False, "run even when `check` calls the gains unstable for "
+                                    "environment.stiffness (the operator's estimate)")
 
 
 @dataclass

@@ -228,6 +228,21 @@ def _failure_reason(robot, wait: float = 0.03) -> str:
     return safety.PROTECTIVE_STOP if st.protective_stop else safety.ROBOT_DISCONNECTED
 
 
+def check_gains(cfg: Config) -> None:
+    """Refuse gains that the discrete-time analysis calls unstable for the configured
+    environment (``semiactive check``), unless ``safety.allow_unstable_gains``."""
+    from .stability import analyse
+
+    if cfg.safety.allow_unstable_gains:
+        return
+    a = analyse(cfg)
+    if not a.stable:
+        raise ValueError(
+            f"controller gains are unstable for environment.stiffness={a.k_e:.6g} N/m "
+            f"(spectral radius {max(a.radius_setpoint, a.radius_impact):.3f}; see "
+            "`semiactive check`); set safety.allow_unstable_gains=true to run anyway")
+
+
 def run_trial(cfg: Config, host: str, out_dir: str | Path | None = None, confirm: bool = False,
               progress: bool = True, echo: bool = True) -> tuple[int, dict]:
     """Run one trial on the robot at ``host``; write ``out_dir``. Returns (exit code, summary).
@@ -247,6 +262,7 @@ def run_trial(cfg: Config, host: str, out_dir: str | Path | None = None, confirm
 
     try:
         check_sensor_config(cfg)
+        check_gains(cfg)
     except ValueError as e:
         return refuse(str(e))
     robot = URBackend(host, cfg.trial.rate_hz, cfg.robot)
