@@ -83,10 +83,11 @@ def test_balloon_trial_completes(tmp_path):
 
 FAULTS = [
     ("sensor-stall@1.6", "sensor_stale", True, "127.0.0.151"),
-    ("sensor-overload@1.6", "sensor_invalid", True, "127.0.0.152"),
-    # the mock's 500 N spike exceeds the 200 N sensor range: the samples arrive saturated with
-    # overload status (invalid), so the supervisor ends it as sensor_invalid within 3 samples
-    ("force-spike@1.6", "sensor_invalid", True, "127.0.0.153"),
+    # an overloaded sensor reports its saturated range (200 N) with overload status: the sample
+    # is invalid, but the force is at least that, above safety.max_force: force_limit at once
+    ("sensor-overload@1.6", "force_limit", True, "127.0.0.152"),
+    # the mock's 500 N spike exceeds the sensor range: the same, first saturated sample
+    ("force-spike@1.6", "force_limit", True, "127.0.0.153"),
     ("protective-stop@1.6", "protective_stop", False, "127.0.0.154"),
     ("rtde-drop@1.6", "robot_disconnected", False, "127.0.0.155"),
 ]

@@ -52,6 +52,16 @@ def test_named_reasons():
     assert s.check(Measurement(0.5, 0.0, 0.0, 0.0, 1.0), None) == safety.INTERNAL_ERROR
 
 
+def test_saturated_invalid_sample_above_the_limit_is_a_force_limit_at_once():
+    s = sup()
+    # an overloaded sensor: status invalid, value saturated at its 200 N range
+    assert s.check(Measurement(0.0, 0.0, 0.0, 200.0, 0.0, force_valid=False),
+                   None) == safety.FORCE_LIMIT
+    s = sup()
+    assert s.check(Measurement(0.0, 0.0, 0.0, 5.0, 0.0, force_valid=False), None) is None
+    assert s.check(Measurement(0.0, 0.0, 0.0, math.nan, 0.0, force_valid=False), None) is None
+
+
 def test_speed_clamp_then_speed_limit():
     s = sup("safety.speed_clamp_cycles=3")
     assert s.clamp(0.1) == (0.1, None)

@@ -34,7 +34,8 @@ from semiactive.recorder import read_csv  # noqa: E402
 from semiactive.runner import free_loopback, run_trial  # noqa: E402
 
 # no prompt, no progress line, no echo (run_trial's keywords as of this writing)
-TRIAL_KW = {k: v for k, v in {"confirm": False, "progress": False, "echo": False}.items()
+TRIAL_KW = {k: v for k, v in {"confirm": False, "progress": False, "echo": False,
+                               "plot": False}.items()
             if k in inspect.signature(run_trial).parameters}
 
 

@@ -138,7 +138,7 @@ def cmd_run(args) -> int:
 
     cfg = _load(args)
     code, _ = run_trial(cfg, args.robot, Path(args.out) if args.out else None,
-                        confirm=not args.yes)
+                        confirm=not args.yes, plot=not args.no_plot)
     return code
 
 
@@ -175,6 +175,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--robot", required=True, help="robot (controller) address")
     sp.add_argument("--out", help="trial folder")
     sp.add_argument("--yes", action="store_true", help="do not ask for confirmation")
+    sp.add_argument("--no-plot", action="store_true", help="skip trial.png")
     sp.set_defaults(func=cmd_run)
 
     sp = sub.add_parser("mock", help="serve the mock UR controller and sensor until SIGINT")

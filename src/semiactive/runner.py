@@ -244,7 +244,8 @@ def check_gains(cfg: Config) -> None:
 
 
 def run_trial(cfg: Config, host: str, out_dir: str | Path | None = None, confirm: bool = False,
-              progress: bool = True, echo: bool = True) -> tuple[int, dict]:
+              progress: bool = True, echo: bool = True, plot: bool = True
+              ) -> tuple[int, dict]:
     """Run one trial on the robot at ``host``; write ``out_dir``. Returns (exit code, summary).
 
     ``confirm=True`` prints the plan and asks on stdin before any motion; anything but
@@ -298,10 +299,23 @@ def run_trial(cfg: Config, host: str, out_dir: str | Path | None = None, confirm
             if sensor is not None:
                 sensor.close()
             robot.close()
+    if plot and summary.get("samples"):
+        _plot(cfg, out, host)
     if echo:
         print(json.dumps(summary, indent=2, default=str))
         print(f"{summary['stop_reason']}: trial folder {out}", file=sys.stderr)
     return code, summary
+
+
+def _plot(cfg: Config, out: Path, host: str) -> None:
+    """trial.png after the robot is stopped and released; a figure never fails a trial."""
+    try:
+        from .plots import plot_trial
+
+        plot_trial(read_csv(out / "trial.csv"), cfg.controller.force_setpoint,
+                   out / "trial.png", title=f"{cfg.name}: run on {host}")
+    except Exception as e:  # noqa: BLE001
+        print(f"warning: trial.png not written ({e.__class__.__name__}: {e})", file=sys.stderr)
 
 
 def _trial_json(cfg: Config, robot: URBackend, sensor, t0: float, bias) -> dict:

@@ -120,6 +120,9 @@ class Supervisor:
                 self._last_force_t = m.force_t
                 self._last_new_t = m.t
         else:
+            if math.isfinite(m.force) and abs(m.force) > lim.max_force:
+                # an overloaded sensor reports its saturated range: the force is at least that
+                return FORCE_LIMIT
             self._invalid_run += 1
             if self._invalid_run >= lim.invalid_samples:
                 return SENSOR_INVALID
