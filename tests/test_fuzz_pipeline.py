@@ -72,8 +72,8 @@ def _run(cfg, steps):
         res = pipe.step(m)
         results.append((m, res))
         assert math.isfinite(res.v_cmd), (k, m, res)
-        limit = max(cfg.safety.max_speed, cfg.trial.retract_speed)
-        assert abs(res.v_cmd) <= limit + 1e-12, (k, m, res)
+        # config validation keeps retract_speed <= max_speed: one bound for every phase
+        assert abs(res.v_cmd) <= cfg.safety.max_speed + 1e-12, (k, m, res)
         if res.stop_reason is not None:
             assert res.stop_reason in REASONS, res.stop_reason
         if stopped_at is not None:

@@ -242,7 +242,8 @@ def test_random_bytes_never_raise(data, cuts):
         p.feed(data[pos : pos + c])
         pos += c
     p.feed(data[pos:])
-    assert p.frames + p.bad_checksum >= 0
+    # every byte is accounted for: a decoded frame, a rejected candidate or skipped garbage
+    assert p.frames * 22 <= len(data)
     assert p.garbage_bytes <= len(data)
 
 

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import pytest
 
+from semiactive import safety
+
 pytest.importorskip("rtde_control")
 
 from semiactive import config  # noqa: E402
@@ -101,6 +103,7 @@ def test_fault_stops_trial(tmp_path, fault, reason, reachable, host):
         code, err, _ = _trial(cfg, host, tmp_path)
         fired = mock.events_named("fault")
         stops = mock.events_named("speedStop")
+        moves = mock.events_named("speedL")
     assert code == 1, err
     s = _summary(tmp_path)
     assert s["stop_reason"] == reason
@@ -108,7 +111,12 @@ def test_fault_stops_trial(tmp_path, fault, reason, reachable, host):
     if reachable:
         after = [e["t"] - fired[0]["t"] for e in stops if e["t"] >= fired[0]["t"]]
         assert after and after[0] <= 0.060, f"speedStop {after[:1]} s after the fault"
-        assert not s["retracted"]
+    # every fault here is a NO_RETRACT reason: no motion command after the stop reached the
+    # robot (allow the cycle in flight when the fault fired)
+    assert not s["retracted"]
+    assert s["stop_reason"] in safety.NO_RETRACT
+    late = [e for e in moves if e["t"] > fired[0]["t"] + 0.05]
+    assert not late, f"speedL {late[0]['t'] - fired[0]['t']:.3f} s after the fault"
 
 
 def test_refuses_in_protective_stop(tmp_path):

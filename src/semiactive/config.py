@@ -142,7 +142,8 @@ class SensorConfig:
     rotation: list = _f([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
                         "rotation from sensor frame to base frame (3x3)")
     bias_samples: int = _f(50, "samples averaged to zero the sensor before the approach", lo=1)
-    latency: float = _f(0.002, "simulated: delay from force to sample [s]", lo=0.0)
+    latency: float = _f(0.002, "delay from force to received sample [s]: simulated in sim, "
+                        "and subtracted (with the filter's delay) to date real samples", lo=0.0)
     lowpass_hz: float | None = _f(150.0, "simulated first-order low-pass cut-off [Hz]", gt=0.0)
     bias: float = _f(0.0, "simulated constant bias on the contact force [N]")
 
@@ -377,6 +378,8 @@ def _validate(cfg: Config, src: str) -> None:
         raise ConfigError(w + "controller.force_setpoint: must be below safety.max_force")
     if cfg.trial.approach_speed > cfg.safety.max_speed and cfg.simulation.plant == "speedl":
         raise ConfigError(w + "trial.approach_speed: exceeds safety.max_speed")
+    if cfg.trial.retract_speed > cfg.safety.max_speed:
+        raise ConfigError(w + "trial.retract_speed: exceeds safety.max_speed")
     if cfg.simulation.robot_tick is not None and cfg.simulation.robot_tick <= 0:
         raise ConfigError(w + "simulation.robot_tick: must be > 0")
 

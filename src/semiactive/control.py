@@ -15,7 +15,6 @@ pushes into the surface.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 
@@ -28,6 +27,13 @@ def semi_active_damping(x: float, x_fd: float, lam: float, bv_max: float,
     if not in_contact:
         return 0.0
     return min(lam * abs(x - x_fd), bv_max)
+
+
+def bv_cap(mass: float, bf: float, rate_hz: float) -> float:
+    """Largest virtual damping [N s/m] the admittance velocity update tolerates without
+    oscillating: ``v += T/M (... - (b_f + b_v) v)`` is monotone while ``T (b_f + b_v) / M < 1``
+    (and diverges beyond 2), so ``b_v <= M/T - b_f``."""
+    return max(0.0, mass * rate_hz - bf)
 
 
 def free_motion_force(mass: float, kp1: float, kd: float, x: float, xdot: float,
@@ -60,9 +66,6 @@ class Gains:
     bv_max: float
     force_setpoint: float
 
-    @classmethod
-    def from_config(cls, c) -> Gains:  # c: ControllerConfig
-        return cls(c.mass, c.kp1, c.kd, c.kp2, c.bf, c.lam, c.bv_max, c.force_setpoint)
 
 
 @dataclass(frozen=True)
@@ -118,7 +121,3 @@ def approach_reference(t: float, x_start: float, speed: float, accel: float) -> 
         return Reference(x_start + 0.5 * accel * t * t, accel * t, accel)
     return Reference(x_start + 0.5 * accel * t_ramp * t_ramp + speed * (t - t_ramp), speed, 0.0)
 
-
-def finite(*values: float) -> bool:
-    """True when every value is a finite float."""
-    return all(math.isfinite(v) for v in values)

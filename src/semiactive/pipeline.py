@@ -18,12 +18,14 @@ at ``x0_hat + F_d / k_hat``).
 
 Phases (numeric codes in ``trial.csv``): 1 approach (position control on a trapezoidal
 reference toward the surface, eq. 3 top), 2 contact (force control with semi-active damping
-and online learning, eq. 9; held for ``trial.duration`` after first contact), 3 retract
-(position control back to the start), 4 done, 5 stopped (a supervisor stop). Phase 0
+and online learning, eq. 9; held for ``trial.duration`` after first contact), 3 retract (a
+first-order speed law back to the start, :func:`retract_command`), 4 done, 5 stopped (a
+supervisor stop). Phase 0
 (zeroing the sensor) belongs to the hardware runner. A contact lost during phase 2 switches
-to position control on a fresh approach reference starting at the current travel and speed
+to position control on a fresh approach reference starting at the current travel
 (the paper's switching rule, with the reference restarted instead of continuing into the
-surface) and counts as a contact loss.
+surface, cruising at ``trial.approach_speed`` if it was still moving inward) and counts as a
+contact loss.
 """
 
 from __future__ import annotations
@@ -33,7 +35,14 @@ from collections import deque
 from dataclasses import dataclass
 
 from . import safety
-from .control import Gains, HybridController, Reference, admittance_step, approach_reference
+from .control import (
+    Gains,
+    HybridController,
+    Reference,
+    admittance_step,
+    approach_reference,
+    bv_cap,
+)
 from .estimation import (
     Estimate,
     FixedEstimator,
@@ -162,8 +171,8 @@ class ContactPipeline:
         # monotone only while T (b_f + b_v) / M < 1 (and diverges beyond 2). A wrong x_fd
         # (an estimate not yet trusted) or a large lambda would otherwise make b_v break the
         # loop, so b_v is capped at M/T - b_f as well as at bv_max.
-        self.bv_cap = max(0.0, c.mass * cfg.trial.rate_hz - c.bf)
-        self.gains = Gains(c.mass, c.kp1, c.kd, c.kp2, c.bf, c.lam, min(c.bv_max, self.bv_cap),
+        self.gains = Gains(c.mass, c.kp1, c.kd, c.kp2, c.bf, c.lam,
+                           min(c.bv_max, bv_cap(c.mass, c.bf, cfg.trial.rate_hz)),
                            c.force_setpoint)
         self.controller = HybridController(self.gains)
         self.supervisor = Supervisor(Limits.from_config(cfg))
@@ -179,11 +188,12 @@ class ContactPipeline:
         self._ref_s0 = 0.0
         self._ref_v0 = 0.0
         self.first_contact_t: float | None = None
-        self.contact_losses = 0
         self._last_force_t = -math.inf
         self.stop_reason: str | None = None
         self.x_fd = cfg.controller.force_setpoint / self.k_prior
         self._use_command_velocity = cfg.controller.velocity_source == "command"
+        self._last_force = 0.0
+        self._x_fd_for: Estimate | None = None
 
     # -- references -------------------------------------------------------------------------
     def _restart_reference(self, t: float, s: float, v: float) -> None:
@@ -221,22 +231,30 @@ class ContactPipeline:
             return self._result(0.0, reason, False, math.nan, m.s, 0.0, 0.0, est)
 
         force_ok = m.force_valid and math.isfinite(m.force)
-        force = m.force if force_ok else 0.0
-        was_contact = self.detector.in_contact
-        in_contact = self.detector.update(m.s, force) if force_ok else was_contact
-        surface = self.detector.surface
+        # an invalid sample (the supervisor stops after a few in a row) holds the last valid
+        # force: reading it as 0 N in contact would drive the tool into the surface
+        force = m.force if force_ok else self._last_force
         self.aligner.push(m.t if m.state_t is None else m.state_t, m.s, m.sdot)
+        was_contact = self.detector.in_contact
+        if force_ok:
+            self._last_force = force
+            # pair the force with the travel at the instant it was measured: the surface
+            # estimate is otherwise too deep by speed x (latency + filter + sample age)
+            at = self.aligner.at(m.force_t)
+            in_contact = self.detector.update(at[0] if at is not None else m.s, force)
+        else:
+            in_contact = was_contact
+        surface = self.detector.surface
 
         if in_contact and self.first_contact_t is None:
             self.first_contact_t = m.t
             self.phase = PHASE_CONTACT
         if was_contact and not in_contact and self.phase == PHASE_CONTACT:
-            self.contact_losses += 1
+            # a contact loss (counted by metrics.trial_metrics from the log)
             self._restart_reference(m.t, m.s, max(m.sdot, 0.0))
         if self.phase == PHASE_CONTACT and m.t - self.first_contact_t >= self.cfg.trial.duration:
             if self.cfg.trial.retract:
                 self.phase = PHASE_RETRACT
-                self._restart_reference(m.t, m.s, 0.0)
             else:
                 self.phase = PHASE_DONE
                 self.stop_reason = safety.COMPLETED
@@ -252,8 +270,12 @@ class ContactPipeline:
             aligned = self.aligner.at(m.force_t)
             xs, xsdot = aligned if aligned is not None else (m.s, m.sdot)
             est = self.estimator.update(xs - surface, xsdot, force)
-        self.x_fd = est.x0 + safe_x_fd(est, self.gains.force_setpoint, self.k_prior,
-                                       self.cfg.learning.k_min, self.cfg.learning.k_max)
+        if est is not self._x_fd_for:  # x_fd changes only with the estimate
+            self._x_fd_for = est
+            x0 = est.x0 if est.trusted and math.isfinite(est.x0) else 0.0
+            self.x_fd = max(0.0, x0 + safe_x_fd(est, self.gains.force_setpoint, self.k_prior,
+                                                self.cfg.learning.k_min,
+                                                self.cfg.learning.k_max))
 
         xdot = self.v_cmd if self._use_command_velocity else m.sdot
         if self.phase == PHASE_RETRACT:

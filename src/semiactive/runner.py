@@ -8,7 +8,8 @@ approach / contact / hold / retract through :class:`ContactPipeline` -> done.
 
 Per cycle (monotonic deadlines; ``time.sleep`` to the deadline so that the sensor thread runs;
 an optional short spin, ``SPIN_S``, is off): read the robot, take the newest sensor sample
-(``force_t = t_host - sensor.latency``), project the bias-free wrench on the axis
+(``force_t = t_host - sensor.latency - filter delay``; the robot state dated by its controller
+``timestamp``, :class:`~semiactive.clock.RemoteClock`), project the bias-free wrench on the axis
 ``F = -axis . (R @ f)``, build a :class:`Measurement`, step the pipeline, send ``speedL`` (or
 stop), record a row in the simulator's layout (flushed every 50 ms: a ``kill -9`` loses at most
 the last ~0.06 s).
@@ -403,7 +404,8 @@ def _run(cfg: Config, robot: URBackend, sensor, out: Path, period: float, progre
             bias = np.mean(acc, axis=0)
         # ---- the trial
         if stop_reason is None:
-            robot.arm_watchdog()
+            if not robot.arm_watchdog():
+                raise RobotError("the RTDE watchdog could not be armed; not moving")
             tstart = time.monotonic()
             pipe = ContactPipeline(cfg, estimator, start_time=tstart - t0)
             deadline = tstart
@@ -442,9 +444,12 @@ def _run(cfg: Config, robot: URBackend, sensor, out: Path, period: float, progre
                                    fd, age, dus))
                     stop_reason = pipe.stop_reason
                     break
+                sent = res.v_cmd
                 if not robot.speed_l(res.v_cmd):
+                    robot.speed_stop()
                     pipe.stop(_failure_reason(robot))
-                rec.write(_row(t, st.pose, st.speed, wb, axis_l, res.v_cmd, s, sdot, f,
+                    sent = 0.0
+                rec.write(_row(t, st.pose, st.speed, wb, axis_l, sent, s, sdot, f,
                                res, fd, age, dus))
                 if progress and now - last_progress >= PROGRESS_INTERVAL:
                     last_progress = now
@@ -476,7 +481,8 @@ def _run(cfg: Config, robot: URBackend, sensor, out: Path, period: float, progre
         try:
             if stop_reason not in safety.NO_RETRACT and stop_reason != safety.COMPLETED:
                 retract_error = _retract(cfg, robot, rec, start_pose, axis, axis_l, period,
-                                         t0, estimator, fd, sigs)
+                                         t0, estimator, fd, sigs,
+                                         lambda: measure(robot.read(), sensor.latest()))
                 retracted = retract_error is None
         except BaseException as e:  # noqa: BLE001
             robot.speed_stop()
@@ -510,9 +516,12 @@ def _run(cfg: Config, robot: URBackend, sensor, out: Path, period: float, progre
     return (EXIT_OK if stop_reason == safety.COMPLETED else EXIT_STOPPED), summary
 
 
-def _retract(cfg, robot, rec, start_pose, axis, axis_l, period, t0, estimator, fd, sigs
-             ) -> str | None:
+def _retract(cfg, robot, rec, start_pose, axis, axis_l, period, t0, estimator, fd, sigs,
+             sense) -> str | None:
     """Back to the start pose after a stop that allows it; logged as phase 3 rows.
+    ``sense()`` returns the cycle's measurement tuple (as ``measure``): the retract stops on
+    a force above ``safety.max_force``, ``safety.invalid_samples`` bad samples in a row, or
+    a command above ``safety.max_speed`` (config validation keeps retract_speed below it).
     Returns None when back at the start, else why not."""
     if not robot.reachable():
         return "robot not reachable"
@@ -521,6 +530,7 @@ def _retract(cfg, robot, rec, start_pose, axis, axis_l, period, t0, estimator, f
         return "control script could not be restarted"
     tc = cfg.trial
     v = 0.0
+    bad = 0
     sigs.hit = None
     t_end = time.monotonic() + RETRACT_TIMEOUT
     deadline = time.monotonic()
@@ -529,12 +539,19 @@ def _retract(cfg, robot, rec, start_pose, axis, axis_l, period, t0, estimator, f
         if not st.connected or st.protective_stop:
             robot.speed_stop()
             return "robot lost or protective stop during the retract"
-        s = float((np.array(st.pose[:3]) - start_pose) @ axis)
-        sdot = float(np.array(st.speed[:3]) @ axis)
+        s, sdot, f, _, valid, _, _ = sense()
+        bad = 0 if valid and math.isfinite(f) else bad + 1
+        if (math.isfinite(f) and abs(f) > cfg.safety.max_force) \
+                or bad >= cfg.safety.invalid_samples:
+            robot.speed_stop()
+            return "force limit or sensor fault during the retract"
         v, home = retract_command(v, s, sdot, tc.retract_speed, tc.approach_accel, period)
         if home:
             robot.speed_stop()
             return None
+        if not math.isfinite(v) or abs(v) > cfg.safety.max_speed:
+            robot.speed_stop()
+            return "retract command out of limits"
         if not robot.speed_l(v):
             robot.speed_stop()
             return "speedL refused during the retract"
@@ -542,7 +559,10 @@ def _retract(cfg, robot, rec, start_pose, axis, axis_l, period, t0, estimator, f
                        sdot, math.nan, _Row(PHASE_RETRACT, estimator.estimate, v), fd,
                        math.nan, 0.0))
         deadline += period
-        time.sleep(max(0.0, deadline - time.monotonic()))
+        now = time.monotonic()
+        if now > deadline + period:  # after a stall: re-anchor, do not burst to catch up
+            deadline = now
+        time.sleep(max(0.0, deadline - now))
     robot.speed_stop()
     return "interrupted again" if sigs.hit else "timed out"
 

@@ -26,9 +26,10 @@ INTERNAL_ERROR = "internal_error"
 #: shortest sensor silence that counts as stale [s]
 STALE_FLOOR = 0.015
 
-#: reasons after which the robot must not be moved again (no retract)
+#: reasons after which the robot must not be moved again (no retract): a fault of the robot,
+#: the sensor, the loop's timing or the commands. An operator interrupt does retract.
 NO_RETRACT = frozenset({PROTECTIVE_STOP, ROBOT_DISCONNECTED, FORCE_LIMIT, INTERNAL_ERROR,
-                        SENSOR_INVALID, SENSOR_STALE, WORKSPACE})
+                        SENSOR_INVALID, SENSOR_STALE, WORKSPACE, OVERRUN, SPEED_LIMIT})
 
 
 @dataclass(frozen=True)
@@ -39,7 +40,8 @@ class Measurement:
     the axis [m] (positive toward the surface); sdot: its rate [m/s] (reported TCP speed);
     force: contact force along the axis [N], bias removed, positive pushing into the surface;
     force_t: when that force was measured [s], same clock (receive time minus the sensor's
-    latency); force_valid: the sensor's status, checksum and finiteness were fine;
+    latency and its filter's delay); force_valid: the sensor's status, checksum and
+    finiteness were fine;
     robot_ok: connected and program running; protective_stop: the robot's safety system
     stopped it (protective or emergency stop); state_t: when the robot state (s, sdot) was
     measured [s], same clock (None: at ``t``). ``state_t`` and ``force_t`` let the estimator
@@ -98,7 +100,6 @@ class Supervisor:
         self._last_t: float | None = None
         self._last_force_t: float | None = None
         self._last_new_t: float | None = None
-        self.clamped_cycles = 0
 
     def check(self, m: Measurement, surface_s: float | None) -> str | None:
         """Stop reason for this measurement, or None. ``surface_s``: detected surface travel
@@ -145,7 +146,6 @@ class Supervisor:
         lim = self.limits.max_speed
         if abs(v) > lim:
             self._clamp_run += 1
-            self.clamped_cycles += 1
             v = math.copysign(lim, v)
             if self._clamp_run >= self.limits.speed_clamp_cycles:
                 return v, SPEED_LIMIT

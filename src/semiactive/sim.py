@@ -131,9 +131,8 @@ def simulate(cfg: Config, seed: int | None = None, max_time: float | None = None
                              age, dn / 1000.0))
             if res.phase in (PHASE_DONE, PHASE_STOPPED) or t >= t_end:
                 break
-            f_c = res.f_c if res.phase not in (PHASE_DONE, PHASE_STOPPED) else 0.0
             for i in range(n_sub):
-                plant.advance(f_c, h)
+                plant.advance(res.f_c, h)
                 sensor.observe(t + (i + 1) * h, plant.contact_force())
             k += 1
         return SimResult(rows, pipe.stop_reason, step_ns, truth)

@@ -31,18 +31,29 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
+from .control import bv_cap
+from .sensor_model import lowpass_delay
+
+
+def sensor_cutoff_hz(cfg) -> float | None:
+    """The sensor's low-pass cut-off [Hz]: the simulated one (``sensor.lowpass_hz``) for
+    ``sensor.kind: sim``, else the device filter set by ``sensor.filter_code``."""
+    if cfg.sensor.kind == "sim":
+        return cfg.sensor.lowpass_hz
+    from .hardware.optoforce import FILTER_CUTOFF_HZ
+
+    return FILTER_CUTOFF_HZ.get(cfg.sensor.filter_code)
+
 
 def loop_delay_cycles(cfg) -> float:
     """Mean loop delay in control periods (fractional) for the configured plant and sensor.
 
-    Sensor: latency + low-pass time constant + half a sample period (mean age of the newest
-    sample). speedL plant: transport delay + half a robot tick (a command waits for the next
-    tick).
+    Sensor: latency + low-pass time constant (:func:`sensor_cutoff_hz`) + half a sample
+    period (mean age of the newest sample). speedL plant: transport delay + half a robot tick
+    (a command waits for the next tick).
     """
     T = 1.0 / cfg.trial.rate_hz
-    tau = cfg.sensor.latency + 0.5 / cfg.sensor.rate_hz
-    if cfg.sensor.lowpass_hz:
-        tau += 1.0 / (2.0 * math.pi * cfg.sensor.lowpass_hz)
+    tau = cfg.sensor.latency + 0.5 / cfg.sensor.rate_hz + lowpass_delay(sensor_cutoff_hz(cfg))
     if cfg.simulation.plant == "speedl":
         tau += cfg.robot.transport_delay + 0.5 * cfg.robot_period()
     return tau / T
@@ -272,7 +283,7 @@ def analyse(cfg, k_e: float | None = None) -> Analysis:
                       cfg.environment.damping if cfg.environment.model == "kelvin-voigt"
                       else 0.0)
     # the pipeline caps b_v at M/T - b_f as well as bv_max (pipeline.ContactPipeline)
-    bv_imp = min(c.lam * x_fd, c.bv_max, max(0.0, c.mass * cfg.trial.rate_hz - c.bf))
+    bv_imp = min(c.lam * x_fd, c.bv_max, bv_cap(c.mass, c.bf, cfg.trial.rate_hz))
     needed = model.min_damping(k, bv_imp) if c.lam > 0 else (
         0.0 if model.radius(k, 0.0) < 1.0 else None)
     ripple = None if needed is None else (0.0 if needed == 0.0 else k * needed / c.lam)

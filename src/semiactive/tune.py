@@ -54,6 +54,7 @@ import numpy as np
 from .config import Config, load
 from .environment import make_contact_model
 from .metrics import BAND, trial_metrics
+from .sensor_model import lowpass_delay
 from .stability import LoopModel, admittance_matrix, loop_delay_cycles, paper_matrix
 
 STOP_NONE, STOP_FORCE, STOP_SPEED, STOP_WORKSPACE, STOP_NO_CONTACT = range(5)
@@ -106,7 +107,7 @@ class _VecSensor:
     def __init__(self, rate_hz, bias, lowpass_hz, latency, phase):
         self.period = 1.0 / rate_hz
         self.bias = bias
-        self.tau = 1.0 / (2.0 * math.pi * lowpass_hz) if lowpass_hz else 0.0
+        self.tau = lowpass_delay(lowpass_hz)
         self.latency = latency
         self._next = phase
         self._t: float | None = None

@@ -1,10 +1,11 @@
 """The UR robot backend over the unmodified ``ur_rtde`` client.
 
 :class:`URBackend` opens ``RTDEReceiveInterface(host, rate_hz, VARIABLES)`` and
-``RTDEControlInterface(host, rate_hz)`` (so ``initPeriod``/``waitPeriod`` pace at the trial
-rate), checks the preconditions before any motion (:meth:`preflight`), arms the RTDE
-watchdog, and exposes the few calls the runner needs: :meth:`read`, :meth:`speed_l`,
-:meth:`speed_stop`, :meth:`kick`, :meth:`close`.
+``RTDEControlInterface(host, rate_hz)`` (the runner paces with its own monotonic
+deadlines: ``waitPeriod`` holds the GIL and would starve the sensor thread), checks the
+preconditions before any motion (:meth:`preflight`), arms the RTDE watchdog, and exposes
+the few calls the runner needs: :meth:`read`, :meth:`speed_l`, :meth:`speed_stop`,
+:meth:`kick`, :meth:`close`.
 
 Units: poses [m, rad] and speeds [m/s, rad/s] in the robot base frame, as RTDE reports them.
 

@@ -1,0 +1,51 @@
+"""The per-cycle pipeline: contact detection, the surface estimate, invalid samples."""
+
+import numpy as np
+
+from semiactive.config import load
+from semiactive.pipeline import PHASE_CONTACT, ContactPipeline, build_estimator
+from semiactive.safety import Measurement
+from semiactive.sim import simulate
+
+
+def test_invalid_samples_in_contact_do_not_push_harder():
+    """A NaN / flagged sample in steady contact holds the last force: the commanded speed
+    barely moves (reading it as 0 N would add (1 + kp2) F_d T / M = 0.11 m/s a cycle)."""
+    cfg = load("config/balloon.yaml", ["learning.method=known"])
+    pipe = ContactPipeline(cfg, build_estimator(cfg, truth_stiffness=500.0))
+    T = 1.0 / cfg.trial.rate_hz
+    s0 = 0.03  # the surface, 3 cm from the start
+    # approach, then rest at the set point (F = F_d) long enough to settle the admittance
+    t = 0.0
+    for k in range(400):
+        t = k * T
+        s = min(0.03 * t, s0 + 0.02)
+        f = max(0.0, 500.0 * (s - s0))
+        res = pipe.step(Measurement(t, s, 0.0, f, t))
+    assert res.phase == PHASE_CONTACT
+    v_before = res.v_cmd
+    for k in range(2):  # invalid_samples = 3: two bad ones in a row do not stop the trial
+        t += T
+        res = pipe.step(Measurement(t, s0 + 0.02, 0.0, float("nan"), t, force_valid=False))
+        assert res.stop_reason is None
+        assert abs(res.v_cmd - v_before) < 0.005
+
+
+def _first_surface(*overrides):
+    cfg = load("config/balloon.yaml", ["learning.method=known", "trial.approach_speed=0.2",
+                                       "environment.force_noise=0", "trial.duration=0.5",
+                                       "robot.start_distance=0.06", *overrides])
+    cols = simulate(cfg).columns()
+    return (cols["s"] - cols["x"])[np.isfinite(cols["x"])][0]
+
+
+def test_surface_estimate_pairs_force_with_the_travel_it_was_measured_at():
+    """At 0.2 m/s an extra 8 ms of sensor latency moves the travel 1.6 mm while a force
+    sample is in flight; the detector dates the force (receive time - latency - filter delay)
+    and pairs it with the travel of that instant, so the estimate hardly moves."""
+    prompt = _first_surface("sensor.latency=0.0")
+    late = _first_surface("sensor.latency=0.008")
+    assert abs(late - prompt) < 0.6e-3
+    # (what remains against the truth is physics: a Kelvin-Voigt wall pushes b_e v at zero
+    # penetration, so the zero-force intercept lies ~b_e v / k_e before the surface)
+    assert 0.0 < 0.06 - prompt < 2.5e-3
