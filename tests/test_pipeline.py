@@ -24,7 +24,7 @@ def test_invalid_samples_in_contact_do_not_push_harder():
         res = pipe.step(Measurement(t, s, 0.0, f, t))
     assert res.phase == PHASE_CONTACT
     v_before = res.v_cmd
-    for k in range(2):  # invalid_samples = 3: two bad ones in a row do not stop the trial
+    for _ in range(2):  # invalid_samples = 3: two bad ones in a row do not stop the trial
         t += T
         res = pipe.step(Measurement(t, s0 + 0.02, 0.0, float("nan"), t, force_valid=False))
         assert res.stop_reason is None
