@@ -49,3 +49,20 @@ def test_surface_estimate_pairs_force_with_the_travel_it_was_measured_at():
     # (what remains against the truth is physics: a Kelvin-Voigt wall pushes b_e v at zero
     # penetration, so the zero-force intercept lies ~b_e v / k_e before the surface)
     assert 0.0 < 0.06 - prompt < 2.5e-3
+
+
+def test_a_wrong_sensor_sign_stops_before_the_force_limit():
+    """With sensor.rotation flipped, pressing into the surface reads as a pull: the trial stops
+    as sensor_invalid at 3 N of 'pull' instead of pushing on to safety.max_force."""
+    cfg = load("config/balloon.yaml", ["learning.method=known", "environment.force_noise=0"])
+    pipe = ContactPipeline(cfg, build_estimator(cfg, truth_stiffness=500.0))
+    T = 1.0 / cfg.trial.rate_hz
+    for k in range(1000):
+        t = k * T
+        s = 0.03 * t
+        f = -max(0.0, 500.0 * (s - 0.03))  # the sign is wrong
+        res = pipe.step(Measurement(t, s, 0.03, f, t))
+        if res.stop_reason:
+            break
+    assert res.stop_reason == "sensor_invalid"
+    assert -5.0 < f <= -3.0

@@ -69,3 +69,32 @@ def test_speed_clamp_then_speed_limit():
     assert s.clamp(-1.0) == (-0.25, None)
     assert s.clamp(1.0) == (0.25, safety.SPEED_LIMIT)
     assert s.clamp(math.nan) == (0.0, safety.INTERNAL_ERROR)
+
+
+def test_axis_projection_by_hand():
+    """A sensor mounted upside down (180 deg about x) on a tool pushing down (base -z): the
+    surface pushes the tool up (+z base), which the sensor reads as -z; F = +10 N."""
+    import numpy as np
+
+    from semiactive.runner import axis_projection
+
+    R = np.diag([1.0, -1.0, -1.0])
+    p = axis_projection([0.0, 0.0, -1.0], R)
+    assert float(p @ np.array([0.0, 0.0, -10.0])) == 10.0
+    # a sideways axis (+x base) with the sensor rotated 90 deg about z (sensor y = base -x)
+    Rz = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # columns: sensor axes
+    p = axis_projection([1.0, 0.0, 0.0], Rz)
+    # the surface pushes the tool toward -x base = +y sensor
+    assert float(p @ np.array([0.0, 4.0, 0.0])) == 4.0
+
+
+def test_profile_must_match_the_controller():
+    import pytest
+
+    from semiactive.runner import check_profile
+
+    cfg = load("config/balloon.yaml")  # cb3
+    check_profile(cfg, "3.15.7.106331")
+    check_profile(cfg, None)
+    with pytest.raises(ValueError, match="robot.profile"):
+        check_profile(cfg, "URSoftware 5.15.0.12345")

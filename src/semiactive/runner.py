@@ -229,6 +229,26 @@ def _failure_reason(robot, wait: float = 0.03) -> str:
     return safety.PROTECTIVE_STOP if st.protective_stop else safety.ROBOT_DISCONNECTED
 
 
+def check_profile(cfg: Config, controller_version: str | None) -> None:
+    """The configured ``robot.profile`` must match the controller's generation (3.x CB3,
+    5.x e-Series): the tick in the stability analysis and the simulator depends on it."""
+    ver = parse_version(controller_version)
+    if not ver or not ver.split(".")[0].isdigit():
+        return  # unknown: nothing to compare
+    actual = "cb3" if int(ver.split(".")[0]) <= 3 else "e-series"
+    if actual != cfg.robot.profile:
+        raise ValueError(f"robot.profile: configured {cfg.robot.profile!r} but the controller "
+                         f"reports {ver} ({actual}); set robot.profile={actual}")
+
+
+def axis_projection(axis, rotation) -> np.ndarray:
+    """Row vector ``p`` with ``F = p . f_sensor``: the contact force [N] along ``axis`` (base
+    frame, the direction the tool pushes) from a sensor-frame force ``f_sensor`` [N], with
+    ``rotation`` the sensor-to-base rotation. The surface pushes the tool back (``-F axis``
+    in the base frame), so ``F = -axis . (R f_sensor)``."""
+    return -(np.asarray(axis, dtype=float) @ np.asarray(rotation, dtype=float))
+
+
 def check_gains(cfg: Config) -> None:
     """Refuse gains that the discrete-time analysis calls unstable for the configured
     environment (``semiactive check``), unless ``safety.allow_unstable_gains``."""
@@ -274,7 +294,8 @@ def run_trial(cfg: Config, host: str, out_dir: str | Path | None = None, confirm
             try:
                 robot.connect()
                 robot.preflight()
-            except RobotError as e:
+                check_profile(cfg, robot.controller_version)
+            except (RobotError, ValueError) as e:
                 return refuse(str(e))
             try:
                 sensor = open_sensor(cfg, host)
@@ -334,7 +355,7 @@ def _run(cfg: Config, robot: URBackend, sensor, out: Path, period: float, progre
     axis = np.array(cfg.robot.axis, dtype=float)
     axis_l = axis.tolist()
     rot = np.array(cfg.sensor.rotation, dtype=float)
-    proj = -(axis @ rot)  # F = proj . f_sensor[:3]
+    proj = axis_projection(axis, rot)  # F = proj . f_sensor[:3]
     # a sample is dated at receive time minus the sensor's latency and its filter's delay
     latency = cfg.sensor.latency + lowpass_delay(FILTER_CUTOFF_HZ.get(cfg.sensor.filter_code))
     fd = cfg.controller.force_setpoint
