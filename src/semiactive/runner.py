@@ -372,7 +372,8 @@ def _run(cfg: Config, robot: URBackend, sensor, out: Path, period: float, progre
     overruns = 0
     bias = np.zeros(6)
     start = robot.read()
-    start_pose = np.array(start.pose[:3])
+    sp0, sp1, sp2 = (float(v) for v in start.pose[:3])
+    bias_l = [0.0] * 6
     pipe = None
     last_progress = 0.0
     stopped_sent = False
@@ -380,14 +381,22 @@ def _run(cfg: Config, robot: URBackend, sensor, out: Path, period: float, progre
 
     robot_clock = RemoteClock()  # controller timestamp -> host time of each robot state
 
+    ax0, ax1, ax2 = axis_l
+    p0, p1, p2 = proj.tolist()
+    rot_l = rot.tolist()
+
     def measure(st, sample):
-        s = float((np.array(st.pose[:3]) - start_pose) @ axis)
-        sdot = float(np.array(st.speed[:3]) @ axis)
+        """(s, sdot, F, force_t, valid, base-frame wrench, sample age) for one cycle; plain
+        floats: this runs every period."""
+        q, v = st.pose, st.speed
+        s = (q[0] - sp0) * ax0 + (q[1] - sp1) * ax1 + (q[2] - sp2) * ax2
+        sdot = v[0] * ax0 + v[1] * ax1 + v[2] * ax2
         if sample is None:
             return s, sdot, 0.0, -math.inf, False, [math.nan] * 6, math.nan
-        w = np.asarray(sample.wrench, dtype=float) - bias
-        f = float(proj @ w[:3])
-        wb = np.concatenate([rot @ w[:3], rot @ w[3:]]).tolist()
+        w = [a - b for a, b in zip(sample.wrench, bias_l)]
+        f = p0 * w[0] + p1 * w[1] + p2 * w[2]
+        wb = [r[0] * w[0] + r[1] * w[1] + r[2] * w[2] for r in rot_l] + \
+            [r[0] * w[3] + r[1] * w[4] + r[2] * w[5] for r in rot_l]
         return s, sdot, f, sample.t_host - latency - t0, bool(sample.valid), wb, \
             time.monotonic() - sample.t_host + latency
 
@@ -423,6 +432,7 @@ def _run(cfg: Config, robot: URBackend, sensor, out: Path, period: float, progre
             time.sleep(period)
         if acc:
             bias = np.mean(acc, axis=0)
+            bias_l = bias.tolist()
         # ---- the trial
         if stop_reason is None:
             if not robot.arm_watchdog():
@@ -501,9 +511,8 @@ def _run(cfg: Config, robot: URBackend, sensor, out: Path, period: float, progre
         retract_error = None
         try:
             if stop_reason not in safety.NO_RETRACT and stop_reason != safety.COMPLETED:
-                retract_error = _retract(cfg, robot, rec, start_pose, axis, axis_l, period,
-                                         t0, estimator, fd, sigs,
-                                         lambda: measure(robot.read(), sensor.latest()))
+                retract_error = _retract(cfg, robot, rec, axis_l, period, t0, estimator, fd,
+                                         sigs, lambda: measure(robot.read(), sensor.latest()))
                 retracted = retract_error is None
         except BaseException as e:  # noqa: BLE001
             robot.speed_stop()
@@ -537,8 +546,8 @@ def _run(cfg: Config, robot: URBackend, sensor, out: Path, period: float, progre
     return (EXIT_OK if stop_reason == safety.COMPLETED else EXIT_STOPPED), summary
 
 
-def _retract(cfg, robot, rec, start_pose, axis, axis_l, period, t0, estimator, fd, sigs,
-             sense) -> str | None:
+def _retract(cfg, robot, rec, axis_l, period, t0, estimator, fd, sigs, sense
+             ) -> str | None:
     """Back to the start pose after a stop that allows it; logged as phase 3 rows.
     ``sense()`` returns the cycle's measurement tuple (as ``measure``): the retract stops on
     a force above ``safety.max_force``, ``safety.invalid_samples`` bad samples in a row, or
