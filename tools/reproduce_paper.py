@@ -10,12 +10,14 @@ markdown table of our metrics beside what the paper states.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from semiactive.config import load
 from semiactive.metrics import trial_metrics
 from semiactive.plots import plot_trial
 from semiactive.sim import simulate
+from semiactive.tune import Progress
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -48,18 +50,28 @@ def main() -> None:
     rows = ["| figure | config | overrides | paper says | peak F [N] | overshoot [%] | "
             "settling [s] | contact losses | final F [N] | k_hat [N/m] |",
             "|---|---|---|---|---|---|---|---|---|---|"]
-    for i, (fig, name, over, paper) in enumerate(CASES, 1):
-        print(f"[{i}/{len(CASES)}] {fig} {name} {' '.join(over)}", flush=True)
-        cfg = load(ROOT / f"config/{name}.yaml", over)
-        res = simulate(cfg)
-        cols = res.columns()
-        m = trial_metrics(cols, cfg.controller.force_setpoint)
-        png = out / f"{fig.replace('. ', '').replace(' ', '_').lower()}_{name}.png"
-        plot_trial(cols, cfg.controller.force_setpoint, png, title=f"{fig}: {name} {over}")
-        rows.append(f"| {fig} | {name} | {' '.join(over) or '(as shipped)'} | {paper} | "
-                    f"{fmt(m['peak_force_N'])} | {fmt(m['overshoot_pct'])} | "
-                    f"{fmt(m['settling_time_s'])} | {m['contact_losses']} | "
-                    f"{fmt(m['final_force_N'])} | {fmt(m['k_e_estimate'])} |")
+    progress = Progress(len(CASES), label="reproduce")
+    done = 0
+    try:
+        for fig, name, over, paper in CASES:
+            progress.update(done, f"{fig} {name}", force=True)
+            cfg = load(ROOT / f"config/{name}.yaml", over)
+            res = simulate(cfg)
+            cols = res.columns()
+            m = trial_metrics(cols, cfg.controller.force_setpoint)
+            png = out / f"{fig.replace('. ', '').replace(' ', '_').lower()}_{name}.png"
+            plot_trial(cols, cfg.controller.force_setpoint, png, title=f"{fig}: {name} {over}")
+            rows.append(f"| {fig} | {name} | {' '.join(over) or '(as shipped)'} | {paper} | "
+                        f"{fmt(m['peak_force_N'])} | {fmt(m['overshoot_pct'])} | "
+                        f"{fmt(m['settling_time_s'])} | {m['contact_losses']} | "
+                        f"{fmt(m['final_force_N'])} | {fmt(m['k_e_estimate'])} |")
+            done += 1
+        progress.close()
+    except KeyboardInterrupt:
+        progress.close(f"interrupted after {done} of {len(CASES)}")
+        print("\n".join(rows))
+        print("interrupted: docs/paper-reproduction.md left unchanged", file=sys.stderr)
+        sys.exit(130)
     table = "\n".join(rows)
     print(table)
     doc = ROOT / "docs" / "paper-reproduction.md"
