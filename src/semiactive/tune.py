@@ -266,6 +266,8 @@ def simulate_batch(cfg: Config, lam, bf, bv_max, stiffness, n_trust: int = 0,
     va, aa = tc.approach_speed, tc.approach_accel
     t_ramp = va / aa
     floor = 0.25 * tc.contact_threshold
+    f_delay = lowpass_delay(sc.lowpass_hz)  # the pipeline dates samples t_received - latency - this
+    states: deque = deque(maxlen=32)        # (t_state, s) per cycle, as pipeline.TimeAligner
 
     t_trial0 = sensor.period + sensor.latency
     t_limit = tc.max_approach_time + tc.duration + 2.0
@@ -300,9 +302,11 @@ def simulate_batch(cfg: Config, lam, bf, bv_max, stiffness, n_trust: int = 0,
             stop[stop_now & (stop == STOP_NONE)] = STOP_NO_CONTACT
             alive &= ~stop_now
             v_cmd[stop_now] = 0.0
-        # contact detection
+        # contact detection, pairing each force with the travel at its measurement time as
+        # the pipeline does (its TimeAligner over the states of past cycles)
+        states.append((t_tick, s))
         was = in_contact
-        hist.append((s, force))
+        hist.append((_travel_at(states, force_t - f_delay, s), force))
         in_contact = np.where(was, force >= tc.release_threshold, force >= tc.contact_threshold)
         new_c = in_contact & ~was & np.isnan(surface)
         if new_c.any():
@@ -385,6 +389,24 @@ def simulate_batch(cfg: Config, lam, bf, bv_max, stiffness, n_trust: int = 0,
             "peak_force_N": peak, "max_speed": max_v, "contact_losses": losses,
             "contact_time_s": t_c, "final_force_N": final, "stop": stop,
             "completed": completed}
+
+
+def _travel_at(states, t_force: float, s_now, tolerance: float = 1e-3):
+    """Travel arrays interpolated at ``t_force`` over the cycles' states (as
+    :meth:`semiactive.estimation.TimeAligner.at`); ``s_now`` outside the span + tolerance."""
+    if not math.isfinite(t_force):
+        return s_now
+    t_first, s_first = states[0]
+    t_last, s_last = states[-1]
+    if t_force <= t_first:
+        return s_first if t_first - t_force <= tolerance else s_now
+    if t_force >= t_last:
+        return s_last if t_force - t_last <= tolerance else s_now
+    for (ta, sa), (tb, sb) in zip(reversed(list(states)[:-1]), reversed(list(states)[1:])):
+        if ta <= t_force:
+            w = (t_force - ta) / (tb - ta)
+            return sa + w * (sb - sa)
+    return s_now  # pragma: no cover - covered by the span checks above
 
 
 def _surface_estimate(hist, sel, floor):
