@@ -32,7 +32,8 @@ class ForceReading:
 
 class SimForceSensor:
     """rate_hz: sample rate; noise_std [N]; bias [N]; lowpass_hz: cut-off or None;
-    latency [s]; phase [s] in [0, 1/rate): offset of the sample grid; seed for the noise."""
+    latency [s]; phase [s] in [0, 1/rate): offset of the sample grid; seed for the noise.
+    Forces may be floats or numpy arrays (the tuner feeds one element per gain set)."""
 
     def __init__(self, rate_hz: float, noise_std: float = 0.0, bias: float = 0.0,
                  lowpass_hz: float | None = None, latency: float = 0.0, phase: float = 0.0,

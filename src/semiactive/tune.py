@@ -54,7 +54,7 @@ import numpy as np
 from .config import Config, load
 from .environment import make_contact_model
 from .metrics import BAND, trial_metrics
-from .sensor_model import lowpass_delay
+from .sensor_model import SimForceSensor, lowpass_delay
 from .stability import LoopModel, admittance_matrix, loop_delay_cycles, paper_matrix
 
 STOP_NONE, STOP_FORCE, STOP_SPEED, STOP_WORKSPACE, STOP_NO_CONTACT = range(5)
@@ -100,63 +100,6 @@ class Progress:
 
 
 # --- the vectorised simulator ----------------------------------------------------------------
-class _VecSensor:
-    """:class:`~semiactive.sensor_model.SimForceSensor` with array values and scalar timing
-    (noise-free)."""
-
-    def __init__(self, rate_hz, bias, lowpass_hz, latency, phase):
-        self.period = 1.0 / rate_hz
-        self.bias = bias
-        self.tau = lowpass_delay(lowpass_hz)
-        self.latency = latency
-        self._next = phase
-        self._t: float | None = None
-        self._u = None
-        self._y = None
-        self._pending: deque = deque()
-        self.latest: tuple[float, np.ndarray] | None = None
-
-    def _filter_to(self, t, u):
-        if self._t is None:
-            self._t, self._u, self._y = t, u.copy(), u.copy()
-            return
-        h = t - self._t
-        if h <= 0.0:
-            self._u = u
-            return
-        if self.tau == 0.0:
-            self._y = u.copy()
-        else:
-            r = (u - self._u) / h
-            e = math.exp(-h / self.tau)
-            self._y = u - self.tau * r + (self._y - self._u + self.tau * r) * e
-        self._t, self._u = t, u
-
-    def observe(self, t, force):
-        if self._t is not None and t > self._t:
-            t_prev, u_prev = self._t, self._u
-            while self._next <= t:
-                ts = self._next
-                if ts >= t_prev:
-                    w = (ts - t_prev) / (t - t_prev)
-                    self._filter_to(ts, u_prev + w * (force - u_prev))
-                    self._emit(ts)
-                self._next += self.period
-        self._filter_to(t, force)
-        if self._t is not None and self._next <= t:
-            self._emit(t)
-            self._next += self.period
-
-    def _emit(self, ts):
-        self._pending.append((ts, ts + self.latency, self._y + self.bias))
-
-    def receive(self, t):
-        while self._pending and self._pending[0][1] <= t:
-            ts, _, y = self._pending.popleft()
-            self.latest = (ts, y)
-        return self.latest
-
-
 def _wall_force(model: str, k, b, n: float, x, xdot):
     inside = x > 0.0
     if model == "kelvin-voigt":
@@ -234,7 +177,8 @@ def simulate_batch(cfg: Config, lam, bf, bv_max, stiffness, n_trust: int = 0,
     s = np.zeros(n)          # travel from the start pose [m]
     v = np.zeros(n)          # robot axis speed [m/s]
     u = np.zeros(n)          # latched speed target
-    sensor = _VecSensor(sc.rate_hz, sc.bias, sc.lowpass_hz, sc.latency, s_phase)
+    # the simulator's own sensor model, fed arrays (one element per gain set), noise-free
+    sensor = SimForceSensor(sc.rate_hz, 0.0, sc.bias, sc.lowpass_hz, sc.latency, phase=s_phase)
     zero = np.zeros(n)
     sensor.observe(t_tick - sensor.period, zero)
     sensor.observe(t_tick, _wall_force(model, k_env, b_env, expo, s - d0, v))
@@ -288,7 +232,7 @@ def simulate_batch(cfg: Config, lam, bf, bv_max, stiffness, n_trust: int = 0,
         if reading is None:
             force_t, force = -math.inf, zero
         else:
-            force_t, force = reading
+            force_t, force = reading.t_measured, reading.force
         sdot = v
         # supervisor: force, workspace, approach time
         bad_f = np.abs(force) > saf.max_force
