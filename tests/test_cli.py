@@ -47,6 +47,8 @@ def test_check_exit_codes(capsys):
     ["check", "config/balloon.yaml", "--set", "trial.rate_hz=-1"],
     ["plot", "/nonexistent"],
     ["learn", "/nonexistent.csv"],
+    ["mock", "config/balloon.yaml", "--host", "127.0.0.98", "--fault", "bogus@1"],
+    ["mock", "config/balloon.yaml", "--host", "127.0.0.98", "--fault", "sensor-stall@soon"],
     ["frobnicate"],
     [],
 ])

@@ -1711,9 +1711,9 @@ def run_mock(cfg: Config, host: str = "127.0.0.1", faults: Iterable[str] = (),
         mock = MockServer(cfg, host=host, faults=faults, events_path=events_path,
                           sensor=sensor)
         mock.start()
-    except (OSError, ValueError) as e:
-        print(f"mock: cannot start on {host}: {e}", flush=True)
-        return 1
+    except (OSError, ValueError) as e:  # a bad fault spec or an address we cannot serve on
+        print(f"error: mock cannot start on {host}: {e}", file=sys.stderr, flush=True)
+        return 2
     stop = threading.Event()
     old: dict[int, Any] = {}
     if threading.current_thread() is threading.main_thread():
