@@ -142,13 +142,9 @@ def test_rtde_wrong_recipe_ids_and_sizes(served, names, packages, how):
 
 
 @SET
-@given(st.lists(st.one_of(st.binary(max_size=200), st.text(max_size=60).map(str.encode),
-                          st.sampled_from([b"\n", b"\r\n", b"x" * 5000, b"\xff" * 10])),
-                min_size=1, max_size=8),
-       st.sampled_from(["fin", "rst", "read"]))
-def test_dashboard_random_lines(served, chunks, how):
-    mock, r = served
-    s = socket.create_connection((HOST, 29999), timeout=2.0)
+def _send_chunks(port: int, chunks: list[bytes], how: str) -> None:
+    """Send ``chunks`` to ``port`` on the mock, then leave as ``how`` (fin, rst, read)."""
+    s = socket.create_connection((HOST, port), timeout=2.0)
     try:
         for c in chunks:
             try:
@@ -157,6 +153,15 @@ def test_dashboard_random_lines(served, chunks, how):
                 break
     finally:
         _finish(s, how)
+
+
+@given(st.lists(st.one_of(st.binary(max_size=200), st.text(max_size=60).map(str.encode),
+                          st.sampled_from([b"\n", b"\r\n", b"x" * 5000, b"\xff" * 10])),
+                min_size=1, max_size=8),
+       st.sampled_from(["fin", "rst", "read"]))
+def test_dashboard_random_lines(served, chunks, how):
+    mock, r = served
+    _send_chunks(29999, chunks, how)
     _advancing(mock, r)
 
 
@@ -169,15 +174,7 @@ def test_dashboard_random_lines(served, chunks, how):
     st.sampled_from(["fin", "rst", "read"]))
 def test_script_port_random_bytes(served, chunks, how):
     mock, r = served
-    s = socket.create_connection((HOST, 30003), timeout=2.0)
-    try:
-        for c in chunks:
-            try:
-                s.sendall(c)
-            except OSError:
-                break
-    finally:
-        _finish(s, how)
+    _send_chunks(30003, chunks, how)
     _advancing(mock, r)
 
 

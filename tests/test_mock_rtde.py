@@ -176,18 +176,22 @@ def test_eseries_profile_dashboard_and_upper_registers():
             assert wait_until(lambda: r.getRuntimeState() == STOPPED, 0.2)
 
 
+def press_in(mock, c, depth=0.01):
+    """Approach along base -z at 5 cm/s through ur_rtde and stop ``depth`` [m] inside."""
+    end = time.monotonic() + 5.0
+    while mock.penetration() < depth and time.monotonic() < end:
+        t = c.initPeriod()
+        c.speedL([0.0, 0.0, -0.05, 0.0, 0.0, 0.0], 1.0, 0.0)
+        c.waitPeriod(t)
+    assert c.speedStop(5.0)
+
+
 def test_contact_stiffness_at_truth_rtde_and_sensor():
     cfg = config.load(CFG)
     k = cfg.environment.stiffness
     with MockUR(cfg, host=HOST_CONTACT, sensor="udp") as mock, \
             control(HOST_CONTACT, 100.0) as c, receive(HOST_CONTACT) as r:
-        # approach at 5 cm/s, stop ~1 cm inside the surface (start 3 cm above)
-        end = time.monotonic() + 5.0
-        while mock.penetration() < 0.01 and time.monotonic() < end:
-            t = c.initPeriod()
-            c.speedL([0.0, 0.0, -0.05, 0.0, 0.0, 0.0], 1.0, 0.0)
-            c.waitPeriod(t)
-        assert c.speedStop(5.0)
+        press_in(mock, c)  # start 3 cm above
         truth = mock.truth
         x, xdot = truth.penetration()
         assert xdot == 0.0 and 0.009 < x < 0.014
@@ -224,12 +228,7 @@ def test_contact_stiffness_at_the_usb_sensor():
         drv = UsbDaqDriver(mock.sensor_port, MOCK_USB_SENSITIVITIES, rate_hz=100.0)
         drv.open()
         try:
-            end = time.monotonic() + 5.0
-            while mock.penetration() < 0.01 and time.monotonic() < end:
-                t = c.initPeriod()
-                c.speedL([0.0, 0.0, -0.05, 0.0, 0.0, 0.0], 1.0, 0.0)
-                c.waitPeriod(t)
-            assert c.speedStop(5.0)
+            press_in(mock, c)
             x, _ = mock.truth.penetration()
             time.sleep(0.1)
             samples = []
