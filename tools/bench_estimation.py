@@ -316,7 +316,7 @@ def closed_loop(seeds: int) -> list[dict]:
             fd = cfg.controller.force_setpoint
             r: dict = {"wall": wall, "variant": label, "epsilon": cfg.learning.epsilon,
                        "t5": [], "kerr": [], "b": [], "os": [], "settle": [], "losses": 0,
-                       "bv_early": [], "bv_peak": [],
+                       "bv_early": [], "bv_peak": [], "final_f": [], "fd": fd,
                        "stops": []}
             for seed in range(seeds):
                 res = simulate_trial(cfg, seed=seed)
@@ -333,6 +333,7 @@ def closed_loop(seeds: int) -> list[dict]:
                 r["bv_early"].append(float(np.mean(cols["b_v"][hold][early])))
                 r["bv_peak"].append(float(np.max(cols["b_v"][hold])))
                 r["os"].append(m["overshoot_pct"])
+                r["final_f"].append(m["final_force_N"])
                 st = m["settling_time_s"]
                 r["settle"].append(NEVER if st is None else st)
                 r["losses"] += m["contact_losses"]
@@ -344,8 +345,9 @@ def closed_loop(seeds: int) -> list[dict]:
 
 def closed_loop_table(rows: list[dict]) -> list[str]:
     out = ["| wall | variant | epsilon | k within 5 % from | final k error | final b_hat "
-           f"| mean b_v, first {EARLY:g} s (largest) | overshoot | settling | contact losses |",
-           "|" + "---|" * 10]
+           f"| mean b_v, first {EARLY:g} s (largest) | overshoot | settling | final F "
+           "| contact losses |",
+           "|" + "---|" * 11]
     for r in rows:
         os_ = np.asarray(r["os"])
         settle = np.asarray(r["settle"])
@@ -361,7 +363,7 @@ def closed_loop_table(rows: list[dict]) -> list[str]:
             f"| {np.median(r['kerr']):.2g} % | {b_cell} "
             f"| {np.median(r['bv_early']):.0f} N s/m ({np.max(r['bv_peak']):.0f}) "
             f"| {np.median(os_):.1f} % ({os_.min():.1f}-{os_.max():.1f}) | {settle_cell} "
-            f"| {r['losses']} |")
+            f"| {np.median(r['final_f']):.3g} N (F_d {r['fd']:g}) | {r['losses']} |")
     return out
 
 
@@ -469,31 +471,115 @@ def closed_loop_doc(rows, seeds: int) -> list[str]:
         "time after first contact from which k_hat stays within 5 % of the truth (n/N: runs "
         "that did). Final errors, overshoot and settling (+/-5 % band, "
         "`semiactive.trial.metrics.trial_metrics`): median over seeds, overshoot with its "
-        "range; contact losses summed. `known k` feeds the true k into x_fd (reference).",
+        "range; final F: mean over the last 0.5 s of the hold; contact losses summed. "
+        "`windowed (default)` is the shipped estimator, which fits k, b and a surface offset "
+        "c (`learning.offset: true`); `paper` and `windowed, no offset` fit k and b only "
+        "(variant paper requires `learning.offset: false`); `rls` is `learning.method: rls` "
+        "with the config's other learning settings. `known k` feeds the true k into x_fd "
+        "(reference).",
         "",
         *closed_loop_table(rows),
         "",
-        "Reading it:",
-        "- paper with the paper's epsilon stops learning as soon as the raw gradient "
-        "2 |phi| |r| falls below epsilon: at x = 2 cm with xdot ~ 0 and epsilon 0.1 that is "
-        "any residual below 0.1 / (2 x 0.02) = 2.5 N, so k stops short of the truth (final k "
-        "error column) and b_hat keeps whatever the impact put into it: a one-sample cost "
-        "cannot separate k from b, so b_hat is not an estimate of b in any paper row.",
-        "- The force response depends on the estimate only through x_fd. The paper variant "
-        "feeds its k_hat into x_fd from the first sample, and through the impact k_hat stays "
-        "near the prior (50 N/m: xdot dominates the raw regressor), so x_fd lies far beyond "
-        "the surface and b_v = lambda |x - x_fd| stays at its limit through the transient "
-        "(b_v column: mean over the first 0.3 s of contact against the largest value seen). "
-        "That heavy damping, not the accuracy of k_hat, is what changes overshoot and "
-        "settling between the paper rows and the known-k reference. The windowed variant "
-        "uses the prior until its estimate is trusted, a few samples in.",
-        "- Where lambda is large (the plate, 5e5) b_v sits at its limit whatever x_fd is "
-        "until |x - x_fd| is small, so the variants' force responses differ little there.",
-        "- paper_sim is the paper's own test of Algorithm 1 (z0 = [1000, 0], epsilon 1e-3): "
-        "compare the paper rows' final k error and b_hat with Fig. 6's exact convergence. "
-        "Its epsilon on the raw gradient at x ~ 1 mm accepts residuals up to ~0.5 N.",
+        "Reading it (the figures quoted are this run's, taken from the rows above):",
+        *closed_loop_reading(rows),
         "",
     ]
+
+
+def _row(rows, wall: str, variant: str) -> dict:
+    return next(r for r in rows if r["wall"] == wall and r["variant"] == variant)
+
+
+def _med(r: dict, key: str) -> float:
+    return float(np.median(np.asarray(r[key], dtype=float)))
+
+
+def _settle(r: dict) -> str:
+    st = np.asarray(r["settle"])
+    med = float(np.median(st))
+    return "never" if not math.isfinite(med) else f"{med:.2f} s"
+
+
+def _reached(r: dict) -> str:
+    t5 = np.asarray(r["t5"])
+    return f"{int(np.isfinite(t5).sum())}/{t5.size}"
+
+
+def closed_loop_reading(rows) -> list[str]:
+    """The reading of the closed-loop table, with its figures taken from the rows."""
+    out: list[str] = []
+    walls = {r["wall"] for r in rows}
+    if "balloon" in walls:
+        bw, bp = _row(rows, "balloon", "windowed (default)"), _row(rows, "balloon", "paper")
+        bk = _row(rows, "balloon", "known k (reference)")
+        out.append(
+            "- paper with the paper's epsilon stops learning as soon as the raw gradient "
+            "2 |phi| |r| falls below epsilon: at x = 2 cm with xdot ~ 0 and epsilon 0.1 that "
+            "is any residual below 0.1 / (2 x 0.02) = 2.5 N, so k stops short of the truth "
+            f"(balloon: final k error {_med(bp, 'kerr'):.2g} %, within 5 % at the end in "
+            f"{_reached(bp)} runs) and b_hat keeps whatever the impact put into it "
+            f"({_med(bp, 'b'):.3g} N s/m against b = {bp['truth'][1]:g}): a one-sample cost "
+            "cannot separate k from b, so b_hat is not an estimate of b in any paper row.")
+        bv_lo = min(_med(r, "bv_early") for r in rows if r["wall"] == "balloon")
+        os_all = [_med(r, "os") for r in rows if r["wall"] == "balloon"]
+        st_all = [_med(r, "settle") for r in rows if r["wall"] == "balloon"]
+        out.append(
+            "- The force response depends on the estimate only through x_fd, and b_v = "
+            "lambda |x - x_fd| only through the distance to x_fd. With the shipped balloon "
+            "gains (lambda 9e5, bv_max 300) b_v is at or near bv_max through the transient "
+            f"whatever x_fd is (mean over the first {EARLY:g} s at least {bv_lo:.0f} N s/m in "
+            "every row), so the variants' force responses hardly differ: overshoot "
+            f"{min(os_all):.1f} to {max(os_all):.1f} %, settling {min(st_all):.2f} to "
+            f"{max(st_all):.2f} s (known k: {_med(bk, 'os'):.1f} %, {_settle(bk)}; windowed: "
+            f"{_med(bw, 'os'):.1f} %, {_settle(bw)}; paper: {_med(bp, 'os'):.1f} %, "
+            f"{_settle(bp)}). The paper variant's worse k_hat does not cost force response "
+            "here.")
+    if "plate" in walls:
+        pw, pn = _row(rows, "plate", "windowed (default)"), _row(rows, "plate",
+                                                                  "windowed, no offset")
+        pp, pe = _row(rows, "plate", "paper"), _row(rows, "plate", "paper, epsilon 1e-3")
+        pr, pk = _row(rows, "plate", "rls"), _row(rows, "plate", "known k (reference)")
+        out.append(
+            "- On the plate (lambda 7e5, bv_max unbounded) the prior matters: until an "
+            "estimate is used, x_fd = F_d / z0[0] = 50 / 50 = 1 m, b_v = lambda |x - x_fd| "
+            f"is ~{_med(pw, 'bv_early'):.0f} N s/m and the tool creeps. The windowed variant "
+            "uses the prior until its estimate is trusted: with the offset fit (default) "
+            f"that takes {fmt_time(pw['t5'])} (k within 5 % from), without it "
+            f"{fmt_time(pn['t5'])}, RLS {fmt_time(pr['t5'])}; settling "
+            f"follows: {_settle(pw)}, {_settle(pn)} and {_settle(pr)} against "
+            f"{_settle(pk)} with the true k. So the shipped plate's settling time is the "
+            "estimator's trust delay more than the gains'.")
+        out.append(
+            "- The paper variant with the plate's epsilon 1 never leaves the prior "
+            f"(final k error {_med(pp, 'kerr'):.2g} %, b_hat {_med(pp, 'b'):.3g} N s/m): at "
+            "first contact x is a fraction of a millimetre and the creeping tool gives "
+            "xdot ~ 0, so the raw gradient 2 |phi| |r| is below 1 from the first sample and "
+            "Algorithm 1 stops at once. x_fd stays at 1 m, b_v at its creep value, and "
+            f"the force is {_med(pp, 'final_f'):.3g} N of {pp['fd']:g} N at the end of the "
+            f"hold (overshoot {_med(pp, 'os'):.1f} %, settling {_settle(pp)}). With "
+            f"epsilon 1e-3 it learns (final k error {_med(pe, 'kerr'):.2g} %, b_hat "
+            f"{_med(pe, 'b'):.3g} N s/m) and settles in {_settle(pe)}, but k_hat wanders in "
+            "and out of the 5 % band until late in the hold (k within 5 % from "
+            f"{fmt_time(pe['t5'])}).")
+    if "paper_sim" in walls:
+        sw, sn = _row(rows, "paper_sim", "windowed (default)"), _row(rows, "paper_sim",
+                                                                     "windowed, no offset")
+        sp = _row(rows, "paper_sim", "paper")
+        out.append(
+            "- paper_sim is the paper's own test of Algorithm 1 (z0 = [1000, 0], epsilon "
+            "1e-3; Fig. 6: k and b exact by 1.03 s). The literal algorithm ends "
+            f"{_med(sp, 'kerr'):.2g} % off in k with b_hat {_med(sp, 'b'):.3g} N s/m: its "
+            "epsilon on the raw gradient at x ~ 1 mm accepts residuals up to ~0.5 N, and b is "
+            "not identifiable from one-sample costs. The windowed variant without offset "
+            f"recovers both (k error {_med(sn, 'kerr'):.2g} %, b_hat {_med(sn, 'b'):.3g} "
+            "N s/m); with the offset fit (default) the median is "
+            f"{_med(sw, 'kerr'):.2g} % but k ends within 5 % in {_reached(sw)} runs (worst "
+            f"final k error {max(sw['kerr']):.2g} %: k and the surface offset c are fitted "
+            "together from a 1 s hold at one depth). The "
+            "force response is the same in every paper_sim row: the ~312 % overshoot is the "
+            "b_e v impact peak, which no controller here influences "
+            "(docs/paper-reproduction.md).")
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
