@@ -4,17 +4,19 @@
 
 Section 5.1 on the force-driven mass (b_f = 1, b_f = 900, semi-active with L-BFGS learning)
 and both UR10 experiments on the speedL plant, with the paper's gains. Prints and writes a
-markdown table of our metrics beside what the paper states, and the table that chose the
+markdown table of our metrics beside what the paper states, the table that chose the
 default ``controller.integrator`` (:func:`integrator_table`: both UR10 experiments, each
 controller with each integrator, nominal and with more delay or another stiffness, over
-several seeds).
+several seeds) and a bv_max sweep of the paper's plate gains (:func:`bv_sweep`).
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import subprocess
 import sys
+import time
 from pathlib import Path
 
 from semiactive.config import load
@@ -120,6 +122,71 @@ def integrator_table(progress=None) -> str:
     return "\n".join(rows)
 
 
+#: bv_max sweep: the paper's plate semi-active gains (lambda, b_f) with the semi-implicit step
+BV_SWEEP = (1000.0, 1500.0, 2500.0, 4000.0, 8000.0, float("inf"))
+BV_SWEEP_GAINS = (5e5, 400.0)
+
+
+def _bv(v: float) -> str:
+    return ".inf" if v == float("inf") else f"{v:g}"
+
+
+def bv_runs(over: list[str]) -> tuple[list[float], list[float], int]:
+    """Overshoot and settling of the runs of SEEDS that settled, and how many did."""
+    os_, ts_ = [], []
+    for seed in SEEDS:
+        cfg = load(ROOT / "config/aluminum_plate.yaml", over)
+        res = simulate(cfg, seed=seed)
+        m = trial_metrics(res.columns(), cfg.controller.force_setpoint)
+        if res.stop_reason == "completed" and m["settling_time_s"] is not None:
+            os_.append(m["overshoot_pct"])
+            ts_.append(m["settling_time_s"])
+    return os_, ts_, len(os_)
+
+
+def bv_sweep(progress=None) -> list[dict]:
+    """Plate, the paper's semi-active lambda and b_f, semi-implicit step: each bv_max in
+    BV_SWEEP, nominal and with one more period of command transport delay, over SEEDS."""
+    base = load(ROOT / "config/aluminum_plate.yaml")
+    delay = base.robot.transport_delay + 1.0 / base.trial.rate_hz
+    lam, bf = BV_SWEEP_GAINS
+    out = []
+    for i, bv in enumerate(BV_SWEEP):
+        if progress is not None:
+            progress.update(i, f"bv_max {_bv(bv)}", force=True)
+        over = [f"controller.lambda={lam}", f"controller.bf={bf}",
+                f"controller.bv_max={_bv(bv)}", "controller.integrator=semi-implicit"]
+        os_, ts_, n = bv_runs(over)
+        _, _, n_delay = bv_runs(over + [f"robot.transport_delay={delay}"])
+        out.append({"bv_max": bv, "os": os_, "ts": ts_, "settled": n,
+                    "settled_delay": n_delay})
+    return out
+
+
+def bv_sweep_table(rows: list[dict]) -> str:
+    lines = ["| bv_max [N s/m] | median overshoot [%] | median settling [s] | settled "
+             "(nominal) | settled (delay +1 period) |", "|---|---|---|---|---|"]
+    for r in rows:
+        med_os = f"{statistics.median(r['os']):.3g}" if r["os"] else "-"
+        med_ts = f"{statistics.median(r['ts']):.2f}" if r["ts"] else "-"
+        lines.append(f"| {_bv(r['bv_max']).lstrip('.')} | {med_os} | {med_ts} "
+                     f"| {r['settled']} of {len(SEEDS)} | {r['settled_delay']} of {len(SEEDS)} |")
+    return "\n".join(lines)
+
+
+def bv_sweep_summary(rows: list[dict]) -> str:
+    """One sentence of the sweep's figures, for the notes."""
+    cells = []
+    for r in rows:
+        os_ = f"{statistics.median(r['os']):.2g} %" if r["os"] else "-"
+        ts_ = f"{statistics.median(r['ts']):.2f} s" if r["ts"] else "-"
+        cells.append(f"{_bv(r['bv_max']).lstrip('.')}: {os_} / {ts_}")
+    delay = ", ".join(str(r["settled_delay"]) for r in rows[:-1])
+    return (f"median overshoot / settling over seeds 1-{len(SEEDS)} of "
+            + ", ".join(cells) + f", and with one more period of delay {delay} and "
+            f"{rows[-1]['settled_delay']} of the {len(SEEDS)} runs settled")
+
+
 def fmt(v):
     return "-" if v is None else (f"{v:.3g}" if isinstance(v, float) else str(v))
 
@@ -127,6 +194,8 @@ def fmt(v):
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default=str(ROOT / "docs" / "figures"))
+    ap.add_argument("--date", default=time.strftime("%Y-%m-%d", time.gmtime()),
+                    help="date written into the doc (default: today, UTC)")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -135,7 +204,7 @@ def main() -> None:
             "|---|---|---|---|---|---|---|---|---|---|"]
     n_integ = sum(len(variants(load(ROOT / f"config/{n}.yaml"))) * 4 * len(INTEGRATORS)
                   for n, *_ in EXPERIMENTS.values())
-    progress = Progress(len(CASES) + n_integ, label="reproduce")
+    progress = Progress(len(CASES) + n_integ + len(BV_SWEEP), label="reproduce")
     done = 0
     try:
         for fig, name, over, paper in CASES:
@@ -152,6 +221,7 @@ def main() -> None:
                         f"{fmt(m['final_force_N'])} | {fmt(m['k_e_estimate'])} |")
             done += 1
         integ = integrator_table(_Offset(progress, done))
+        sweep = bv_sweep(_Offset(progress, done + n_integ))
         progress.close()
     except KeyboardInterrupt:
         progress.close(f"interrupted after {done} of {len(CASES)}")
@@ -162,8 +232,26 @@ def main() -> None:
     print(table)
     doc = ROOT / "docs" / "paper-reproduction.md"
     print(integ)
-    doc.write_text(HEADER + table + "\n" + INTEGRATOR_HEADER + integ + "\n" + NOTES)
+    sweep_md = bv_sweep_table(sweep)
+    print(sweep_md)
+    doc.write_text(HEADER.replace("{provenance}", provenance(args.date)) + table + "\n"
+                   + INTEGRATOR_HEADER + integ + "\n"
+                   + SWEEP_HEADER + sweep_md + "\n"
+                   + NOTES.replace("{bv_sweep}", bv_sweep_summary(sweep)))
     print(f"wrote {doc}")
+
+
+def provenance(date: str) -> str:
+    """' on DATE at commit C' (with a note if src/, config/ or tools/ differ from it)."""
+    def git(*args: str) -> str:
+        try:
+            return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True,
+                                  check=True).stdout.strip()
+        except (OSError, subprocess.CalledProcessError):
+            return ""
+    commit = git("rev-parse", "--short", "HEAD") or "unknown"
+    dirty = git("status", "--porcelain", "--", "src", "config", "tools")
+    return f" on {date} at commit {commit}" + (" with uncommitted changes" if dirty else "")
 
 
 class _Offset:
@@ -178,9 +266,9 @@ class _Offset:
 
 HEADER = """# Reproducing Wang et al. 2020, section 5, in simulation
 
-Generated by `python tools/reproduce_paper.py` (figures in `docs/figures/`). Metrics as in
-`summary.json`: peak and overshoot over the contact phase, settling = last exit from the
-+/-5 % band after first contact.
+Generated by `PYTHONPATH=src python tools/reproduce_paper.py` (figures in `docs/figures/`)
+{provenance}. Metrics as in `summary.json`: peak and overshoot over the contact phase,
+settling = last exit from the +/-5 % band after first contact.
 
 """
 
@@ -194,6 +282,16 @@ b_v at M/T - b_f (`control.bv_limit`, reported by `semiactive check`); `semi-imp
 k_e: the environment's stiffness (the controller still starts from `learning.z0`; the
 penetration limit is widened to 3 F_d / k_e where it would otherwise end the trial). "not
 settled": outside the +/-5 % band at the end of the hold.
+
+"""
+
+SWEEP_HEADER = """
+## bv_max on the plate (the paper's semi-active gains)
+
+`config/aluminum_plate.yaml` with the paper's lambda = 5e5 and b_f = 400, the semi-implicit
+step and each bv_max; seeds 1-4. Medians over the runs that settled (+/-5 % band) and did
+not stop; the last column repeats the runs with one more period of command transport delay
+and counts how many settled.
 
 """
 
@@ -230,12 +328,13 @@ NOTES = """
   it settles no later at seed 1 but later in the median, and against
   b_f = 1800 with the explicit step (4.4 % / 0.14 s median) it overshoots more. The remaining
   overshoot comes from the damping vanishing near x_fd (b_v = lambda |x - x_fd| -> 0, leaving
-  b_f = 400, a lightly damped set point with the ~1.3-period loop delay). No bv_max is best on
-  every measure: median overshoot / settling over seeds 1-4 with the semi-implicit step were
-  (a sweep run before the last plant correction; this tool does not regenerate it)
-  1000: 34 % / 0.25 s, 1500: 8.3 % / 0.19 s, 2500: 6.0 % / 0.185 s, 4000: 6.0 % / 0.23 s,
-  8000: 5.0 % / 0.25 s, inf: 5.3 % / 0.33 s, and with one more period of delay 2, 1, 2, 1, 3
-  and 2 of the 4 runs settled; we keep 1500, which settles with b_f = 1800 at seed 1.
+  b_f = 400, a lightly damped set point with the ~1.3-period loop delay). The bv_max sweep
+  above (regenerated with this doc) gives {bv_sweep}. No bv_max is best on every
+  measure: unbounded overshoots least but settles slowest (b_v = lambda |x - x_fd| then holds
+  the tool back until it is close to x_fd); 1500 settles fastest in the median but overshoots
+  more than any larger bound, and with one more period of delay settles in fewer runs than
+  2500 (which is within 0.02 s of it nominally). We keep the published 1500, which settles
+  with b_f = 1800 at seed 1 (Fig. 13a/13b rows).
 * **Fig. 10a (balloon, b_f = 50).** The paper: not converged within the observation time.
   Before the delay-chain rework ours settled at 1.11 s (seed 1, 48.8 % overshoot); now it does
   not settle within the 6 s hold (60.1 % overshoot, seed 1), which agrees with the paper, and
