@@ -338,6 +338,11 @@ NOTES = """
   bound, and with one more period of delay settles in fewer runs than 2500 (which is within
   0.02 s of it nominally). We keep the published 1500, which settles
   with b_f = 1800 at seed 1 (Fig. 13a/13b rows).
+* **The shipped plate gains wait for the estimate.** Their ~1.1-1.3 s settling (shipped
+  rows above) is mostly the time until the windowed estimate is trusted: until then x_fd =
+  F_d / z0[0] = 1 m and b_v = lambda |x - x_fd| ~ 7e5 N s/m holds the tool to a creep. With
+  the true k the same gains settle in about 0.25 s, without the offset fit in about 0.33 s
+  (closed-loop table of `docs/estimation-benchmark.md`, seeds 0-4).
 * **Fig. 10a (balloon, b_f = 50).** The paper: not converged within the observation time.
   Before the delay-chain rework ours settled at 1.11 s (seed 1, 48.8 % overshoot); now it does
   not settle within the 6 s hold (60.1 % overshoot, seed 1), which agrees with the paper, and
