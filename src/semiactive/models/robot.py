@@ -12,9 +12,10 @@ Two plants:
   rate (CB3 125 Hz, e-Series 500 Hz); commands take effect at a tick.
 * :class:`ForceDrivenMass` -- the paper's eq. (1): ``M xdd + b xdot + F_e = F_c`` on one axis.
 
-:class:`WorkCell` puts a :class:`SpeedLRobot` in front of a flat surface whose inward normal is
-the contact axis, and evaluates the contact force with a
-:class:`~semiactive.models.environment.ContactModel`.
+:class:`WorkCell` puts a :class:`SpeedLRobot` in front of a surface
+(:mod:`semiactive.models.surface`: a plane, possibly tilted, a sphere or a cylinder, with
+friction) and evaluates the contact force with a
+:class:`~semiactive.models.environment.ContactModel` along the local normal.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from semiactive.models.environment import ContactModel
+from semiactive.models.surface import Friction, Plane, Surface
 
 
 def _slew3(cur: np.ndarray, tgt: np.ndarray, max_step: float) -> np.ndarray:
@@ -127,43 +129,57 @@ class ForceDrivenMass:
 
 @dataclass
 class WorkCell:
-    """A :class:`SpeedLRobot` facing a flat surface.
+    """A :class:`SpeedLRobot` facing a surface.
 
-    axis: unit contact axis in the base frame (the direction the tool pushes);
-    surface_point: a point of the undeformed surface [m] in the base frame; the surface is
-    the plane through it normal to ``axis``. Penetration ``x = axis . (p - surface_point)``.
-    The wrench on the tool (base frame) is ``-F * axis`` with zero torque: the tool tip is the
-    TCP and the surface is frictionless. With a batch robot ((6, N) pose) the penetration, its
-    rate and the force are (N,) arrays.
+    axis: unit approach axis in the base frame (the direction the tool pushes at first
+    contact); surface_point: where the approach along ``axis`` meets the undeformed surface
+    [m], base frame; surface: the geometry (:mod:`semiactive.models.surface`; default the
+    plane through ``surface_point`` normal to ``axis``); friction: the tangential force
+    (default none). Penetration ``x`` and the inward normal ``n`` come from the surface, the
+    rate is ``n . v``. The wrench on the tool (base frame) is ``-F n`` plus friction, with zero
+    torque: the tool tip is the TCP. With a batch robot ((6, N) pose; plane, no friction) the
+    penetration, its rate and the force are (N,) arrays.
     """
 
     robot: SpeedLRobot
     contact: ContactModel
     axis: np.ndarray
     surface_point: np.ndarray
+    surface: Surface | None = None
+    friction: Friction = field(default_factory=Friction)
 
     def __post_init__(self) -> None:
         a = np.asarray(self.axis, dtype=float)
         self.axis = a / np.linalg.norm(a)
         self.surface_point = np.asarray(self.surface_point, dtype=float)
+        if self.surface is None:
+            self.surface = Plane(self.surface_point, self.axis)
+
+    def contact_state(self):
+        """Penetration [m], its rate [m/s] and the unit inward normal (base frame)."""
+        p = self.robot.pose[:3]
+        x, n = self.surface.penetration(p)
+        xdot = n @ self.robot.speed[:3]
+        return (x, (float(xdot) if p.ndim == 1 else xdot), n)
 
     def penetration(self) -> tuple[float, float]:
-        """Penetration [m] and its rate [m/s] along the axis."""
-        p = self.robot.pose[:3]
-        sp = self.surface_point.reshape((3,) + (1,) * (p.ndim - 1))
-        x = self.axis @ (p - sp)
-        xdot = self.axis @ self.robot.speed[:3]
-        return (float(x), float(xdot)) if p.ndim == 1 else (x, xdot)
+        """Penetration [m] and its rate [m/s] along the local inward normal."""
+        x, xdot, _ = self.contact_state()
+        return x, xdot
 
     def contact_force(self) -> float:
-        """Reaction force magnitude [N] (>= 0)."""
+        """Normal reaction force magnitude [N] (>= 0)."""
         return self.contact.force(*self.penetration())
 
     def wrench_base(self) -> np.ndarray:
         """Force [N] and torque [N m] that the surface applies to the tool, base frame (6,)."""
-        f = self.contact_force()
+        x, xdot, n = self.contact_state()
+        f = self.contact.force(x, xdot)
         w = np.zeros((6,) + np.shape(f))
-        w[:3] = -np.multiply.outer(self.axis, f)
+        w[:3] = -np.multiply.outer(n, f)
+        if self.friction.active and np.ndim(f) == 0:
+            v = self.robot.speed[:3]
+            w[:3] += self.friction.force(float(f), v - (n @ v) * n)
         return w
 
     def tick(self, dt: float) -> None:

@@ -197,15 +197,18 @@ class SimForceSensor:
     Forces may be floats or numpy arrays (the tuner feeds one element per gain set);
     ``shared_noise``: one noise draw per sample for all elements (the batch simulator's cases
     then see the noise sequence a one-trial simulation of the same seed sees).
+    ``direction``: for a force vector (3,), the unit vector the bias, drift and spikes act
+    along (the noise is drawn on each axis, as the mock devices do).
     """
 
     def __init__(self, rate_hz: float, errors: SensorErrors | None = None,
                  lowpass_hz: float | None = None, latency: float = 0.0, phase: float = 0.0,
-                 seed: int | None = None, shared_noise: bool = False) -> None:
+                 seed: int | None = None, shared_noise: bool = False,
+                 direction=None) -> None:
         self.period = 1.0 / rate_hz
         self.errors = errors or SensorErrors()
         self._filter = LowPass(lowpass_hz)
-        self._source = ErrorSource(self.errors, seed,
+        self._source = ErrorSource(self.errors, seed, direction=direction,
                                    noise_scale=np.array(1.0) if shared_noise else None)
         self.latency = latency
         self._next_sample = phase
