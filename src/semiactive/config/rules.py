@@ -130,3 +130,43 @@ def check(cfg: Any, cell: CellLimits) -> None:
             f"sensor.latency: the loop delay (sensor.latency + filter + half a sample period"
             f"{robot}) is {loop_delay(cfg) * 1e3:.1f} ms = {periods:.1f} control periods; at most "
             f"{max_delay_periods(cfg.simulation.plant):g} ({cfg.simulation.plant} plant)")
+    _check_slide(cfg)
+
+
+def _check_slide(cfg: Any) -> None:
+    """A slide path the robot can follow: its speed within safety.max_speed, its extent within
+    safety.max_travel, a direction for the task frame's x, waypoints for a waypoint path, a
+    speedL plant, a tilted plane that the approach axis can meet."""
+    sl, env = cfg.slide, cfg.environment
+    axis = cfg.robot.axis
+    if env.normal is not None and env.shape == "plane":
+        cos = sum(a * b for a, b in zip(axis, env.normal))
+        if cos < math.cos(math.radians(60.0)):
+            raise ValueError(f"environment.normal: more than 60 deg from robot.axis "
+                             f"(cos = {cos:.3f}); the approach would graze the plane")
+    if sl.path == "none":
+        return
+    if cfg.simulation.plant == "paper":
+        raise ValueError("slide.path: the paper plant has one axis; sliding needs "
+                         "simulation.plant: speedl")
+    if sl.speed > cfg.safety.max_speed:
+        raise ValueError(f"slide.speed: {sl.speed:g} m/s exceeds safety.max_speed "
+                         f"{cfg.safety.max_speed:g} m/s")
+    dot = sum(a * b for a, b in zip(axis, sl.x_axis))
+    rest = [x - dot * a for x, a in zip(sl.x_axis, axis)]
+    if math.sqrt(sum(r * r for r in rest)) < 1e-3:
+        raise ValueError("slide.x_axis: parallel to robot.axis; the task frame needs an x "
+                         "across the approach axis")
+    if sl.path == "waypoints" and not sl.waypoints:
+        raise ValueError("slide.waypoints: a waypoints path needs at least one waypoint")
+    if sl.path == "arc" and sl.arc_radius == 0.0:
+        raise ValueError("slide.arc_radius: must not be 0 for an arc path")
+    if sl.path == "waypoints":
+        reach = max(math.hypot(*w) for w in sl.waypoints)
+    elif sl.path == "line":
+        reach = sl.length
+    else:
+        reach = 2.0 * abs(sl.arc_radius)
+    if reach > cfg.safety.max_travel:
+        raise ValueError(f"slide.path: reaches {reach:g} m from the contact point, beyond "
+                         f"safety.max_travel {cfg.safety.max_travel:g} m")

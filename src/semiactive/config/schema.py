@@ -293,6 +293,55 @@ class EnvironmentConfig(_Section):
     sample_drop: Num = _f(0.0, "probability that a sensor sample is lost [-]", ge=0.0,
                           le=0.99)
     position_noise: Num = _f(0.0, "TCP position noise std [m] (simulation)", ge=0.0)
+    shape: Literal["plane", "sphere", "cylinder"] = _f(
+        "plane", "surface geometry: plane (possibly tilted), sphere or cylinder (from outside)")
+    normal: Annotated[Numbers, _length(3), AfterValidator(_unit_vector)] | None = _f(
+        None, "plane: inward unit normal, base frame; default robot.axis (a tilted plate "
+        "otherwise)")
+    radius: Num = _f(0.15, "sphere/cylinder radius [m]", gt=0.001, le=100.0)
+    cylinder_axis: Annotated[Numbers, _length(3), AfterValidator(_unit_vector)] = _f(
+        (1.0, 0.0, 0.0), "cylinder axis direction, base frame (its part across robot.axis)")
+    friction: Num = _f(0.0, "Coulomb friction coefficient mu of the surface [-]", ge=0.0,
+                       le=2.0)
+    viscous_friction: Num = _f(0.0, "tangential viscous friction [N s/m]", ge=0.0, le=1e5)
+
+
+def _waypoints(v: tuple) -> tuple:
+    if len(v) > 1000:
+        raise ValueError(f"at most 1000 waypoints, got {len(v)}")
+    if any(len(w) != 2 for w in v):
+        raise ValueError("each waypoint is [x, y] in the task frame [m]")
+    return v
+
+
+class SlideConfig(_Section):
+    """Sliding along the surface after the impact (``path`` none: hold still, one axis)."""
+
+    path: Literal["none", "line", "arc", "waypoints"] = _f(
+        "none", "none, line, arc or waypoints: the tangential path after trial.duration of "
+        "contact (semiactive slide)")
+    speed: Num = _f(0.02, "tangential path speed, at most safety.max_speed [m/s]", gt=0.0)
+    accel: Num = _f(0.1, "tangential path acceleration [m/s^2]", gt=0.0, le=10.0)
+    heading_deg: Num = _f(0.0, "line/arc: initial direction in the task frame's x-y plane "
+                          "[deg from x]", ge=-360.0, le=360.0)
+    length: Num = _f(0.08, "line: length [m]", gt=0.0, le=2.0)
+    arc_radius: Num = _f(0.05, "arc: radius, positive turns left [m]", ge=-2.0, le=2.0)
+    arc_angle_deg: Num = _f(90.0, "arc: swept angle [deg]", gt=0.0, le=360.0)
+    waypoints: Annotated[tuple[Annotated[Numbers, BeforeValidator(_sequence)], ...],
+                         BeforeValidator(_sequence), AfterValidator(_waypoints)] = _f(
+        (), "waypoints: [x, y] offsets from the contact point, task frame [m]")
+    x_axis: Annotated[Numbers, _length(3)] = _f(
+        (1.0, 0.0, 0.0), "task frame x, base frame (made perpendicular to robot.axis, the "
+        "task frame z)")
+    normal: Literal["fixed", "estimated"] = _f(
+        "estimated", "force law along robot.axis (fixed) or along the normal estimated from "
+        "the force direction and the travelled path (estimated)")
+    normal_tau: Num = _f(0.05, "time constant of the normal estimate's filter [s]", gt=0.0,
+                         le=10.0)
+    max_tilt_deg: Num = _f(45.0, "stop (workspace) when the normal estimate leaves "
+                           "robot.axis by more than this [deg]", gt=0.0, le=80.0)
+    max_path_error: Num = _f(0.01, "stop (workspace) when the tool is this far from the path "
+                             "in the task plane [m]", gt=0.0, le=0.5)
 
 
 class SimulationConfig(_Section):
@@ -310,7 +359,7 @@ class SimulationConfig(_Section):
 SECTIONS: dict[str, type[_Section]] = {
     "controller": ControllerConfig, "learning": LearningConfig, "trial": TrialConfig,
     "safety": SafetyConfig, "robot": RobotConfig, "sensor": SensorConfig,
-    "environment": EnvironmentConfig, "simulation": SimulationConfig,
+    "environment": EnvironmentConfig, "simulation": SimulationConfig, "slide": SlideConfig,
 }
 
 
@@ -329,6 +378,7 @@ class Config(BaseModel):
     sensor: SensorConfig = Field(default_factory=SensorConfig)
     environment: EnvironmentConfig = Field(default_factory=EnvironmentConfig)
     simulation: SimulationConfig = Field(default_factory=SimulationConfig)
+    slide: SlideConfig = Field(default_factory=SlideConfig)
     _name: str = PrivateAttr("config")
     _cell: CellLimits = PrivateAttr(NO_CELL)
     _origin: dict[str, str] = PrivateAttr(default_factory=dict)

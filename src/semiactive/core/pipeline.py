@@ -46,6 +46,9 @@ from semiactive.core.control import (
     gains_from_config,
     integrated_force,
 )
+from semiactive.core.normal import NormalEstimator
+from semiactive.core.path import path_from_config
+from semiactive.core.slide import SlideMotion, SlideStep, tilt_ok
 from semiactive.core.supervisor import Limits, Measurement, Supervisor
 from semiactive.core.timing import TimeAligner
 from semiactive.estimation.estimators import (
@@ -57,11 +60,15 @@ from semiactive.estimation.estimators import (
     safe_x_fd,
 )
 
-PHASE_ZERO, PHASE_APPROACH, PHASE_CONTACT, PHASE_RETRACT, PHASE_DONE, PHASE_STOPPED = range(6)
+PHASE_ZERO, PHASE_APPROACH, PHASE_CONTACT, PHASE_RETRACT, PHASE_DONE, PHASE_STOPPED, \
+    PHASE_SLIDE = range(7)
+#: the phases in which the force law holds the contact
+HOLDING = (PHASE_CONTACT, PHASE_SLIDE)
 PULL_FACTOR = 3.0   # a force below -3 x the contact level before contact: wrong sensor sign
 RETRACT_GAIN = 4.0  # [1/s] retract speed per metre of remaining travel
 PHASE_NAMES = {PHASE_ZERO: "zero", PHASE_APPROACH: "approach", PHASE_CONTACT: "contact",
-               PHASE_RETRACT: "retract", PHASE_DONE: "done", PHASE_STOPPED: "stopped"}
+               PHASE_RETRACT: "retract", PHASE_DONE: "done", PHASE_STOPPED: "stopped",
+               PHASE_SLIDE: "slide"}
 
 
 def build_estimator(cfg, truth_stiffness: float | None = None):
@@ -110,7 +117,10 @@ class CycleResult:
     v_cmd: commanded axis speed [m/s] after the clamp (0 when stopped); phase: code;
     stop_reason: set on the cycle that stops; x: penetration [m] (NaN before contact);
     x_d: free-motion reference travel [m]; f_c: commanded force [N]; bv: virtual damping
-    [N s/m]; x_fd: force set point position [m]; estimate: current impedance estimate.
+    [N s/m]; x_fd: force set point position [m]; estimate: current impedance estimate; v_tan: the
+    tangential TCP speed of a slide (3,), base frame [m/s]; normal: the unit inward normal
+    the force law acts along (base frame); path_s: slide reference arc length [m]; path_err:
+    distance from the slide reference in the task plane [m] (NaN outside a slide).
     """
 
     v_cmd: float
@@ -123,6 +133,10 @@ class CycleResult:
     bv: float
     x_fd: float
     estimate: Estimate
+    v_tan: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    normal: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    path_s: float = math.nan
+    path_err: float = math.nan
 
 
 #: a force this many times ``sigma_k`` noise sigmas declares contact without the debounce
@@ -292,6 +306,20 @@ class ContactPipeline:
         self._use_command_velocity = cfg.controller.velocity_source == "command"
         self._last_force = 0.0
         self._x_fd_for: Estimate | None = None
+        axis = np.asarray(cfg.robot.axis, dtype=float)
+        self.axis = axis / np.linalg.norm(axis)
+        self.normal = self.axis.copy()
+        self.slide: SlideMotion | None = None
+        self.normal_estimator: NormalEstimator | None = None
+        self._slide_step: SlideStep | None = None
+        sl = cfg.slide
+        if sl.path != "none":
+            self.slide = SlideMotion(path_from_config(sl), self.axis, sl.x_axis, self.gains,
+                                     self.period, self._use_command_velocity)
+            if sl.normal == "estimated":
+                self.normal_estimator = NormalEstimator(
+                    self.axis, sl.normal_tau, self.period,
+                    min_force=0.5 * cfg.controller.force_setpoint)
 
     # -- references -------------------------------------------------------------------------
     def _restart_reference(self, t: float, s: float, v: float) -> None:
@@ -360,10 +388,27 @@ class ContactPipeline:
         if in_contact and self.first_contact_t is None:
             self.first_contact_t = m.t
             self.phase = PHASE_CONTACT
-        if was_contact and not in_contact and self.phase == PHASE_CONTACT:
+        if was_contact and not in_contact and self.phase in HOLDING:
             # a contact loss (counted by metrics.trial_metrics from the log)
             self._restart_reference(m.t, m.s, max(m.sdot, 0.0))
-        if self.phase == PHASE_CONTACT and m.t - self.first_contact_t >= self.cfg.trial.duration:
+        if self.normal_estimator is not None and m.position is not None \
+                and self.phase in HOLDING:
+            self.normal = self.normal_estimator.update(m.force_vector, m.position,
+                                                       in_contact and force_ok,
+                                                       self.phase == PHASE_SLIDE,
+                                                       self._x_fd_stiffness())
+            if not tilt_ok(self.normal, self.axis, self.cfg.slide.max_tilt_deg):
+                self.stop(safety.WORKSPACE)
+                return self._result(0.0, safety.WORKSPACE, in_contact, math.nan, m.s, 0.0,
+                                    0.0, est)
+        if self.phase == PHASE_CONTACT and self.slide is not None and m.position is not None \
+                and m.t - self.first_contact_t >= self.cfg.trial.duration:
+            self.phase = PHASE_SLIDE
+            self.slide.start(m.position)
+        slide_done = self._slide_step is not None and self._slide_step.done
+        if (self.phase == PHASE_CONTACT and self.slide is None
+                and m.t - self.first_contact_t >= self.cfg.trial.duration) or slide_done:
+            self._slide_step = None
             if self.cfg.trial.retract:
                 self.phase = PHASE_RETRACT
             else:
@@ -374,7 +419,9 @@ class ContactPipeline:
                                     0.0, est)
 
         x = m.s - surface if surface is not None else math.nan
-        # learn from each new, valid force sample while in contact during the hold
+        # learn from each new, valid force sample while in contact during the hold (not while
+        # sliding: on a curved surface the travel along the estimated normal drifts from the
+        # depth by the estimate's lag times the path length, so the estimate is held)
         if self.phase == PHASE_CONTACT and in_contact and force_ok \
                 and m.force_t > self._last_force_t:
             self._last_force_t = m.force_t
@@ -391,7 +438,7 @@ class ContactPipeline:
         xdot = self.v_cmd if self._use_command_velocity else m.sdot
         if self.phase == PHASE_RETRACT:
             return self._retract(m, in_contact, x, est)
-        if self.phase == PHASE_CONTACT and in_contact:
+        if self.phase in HOLDING and in_contact:
             out = self.controller.force(True, x, xdot, force, self.x_fd)
             x_d = m.s
         else:
@@ -408,6 +455,13 @@ class ContactPipeline:
             self.stop(reason)
             return self._result(0.0, reason, in_contact, x, x_d, f_c, out.bv, est)
         self.v_cmd = v_clamped
+        if self.phase == PHASE_SLIDE:
+            self._slide_step = step = self.slide.step(m.position, m.velocity, self.normal,
+                                                      in_contact)
+            if step.path_err > self.cfg.slide.max_path_error:
+                self.stop(safety.WORKSPACE)
+                return self._result(0.0, safety.WORKSPACE, in_contact, x, x_d, f_c, out.bv,
+                                    est)
         return self._result(self.v_cmd, None, in_contact, x, x_d, f_c, out.bv, est)
 
     def _retract(self, m: Measurement, in_contact: bool, x: float, est: Estimate
@@ -424,5 +478,18 @@ class ContactPipeline:
             return self._result(0.0, safety.COMPLETED, in_contact, x, 0.0, 0.0, 0.0, est)
         return self._result(self.v_cmd, None, in_contact, x, 0.0, 0.0, 0.0, est)
 
+    def _x_fd_stiffness(self) -> float:
+        """The stiffness [N/m] the set point uses: ``F_d / x_fd``."""
+        return self.gains.force_setpoint / self.x_fd if self.x_fd > 0.0 else math.inf
+
     def _result(self, v, reason, in_contact, x, x_d, f_c, bv, est) -> CycleResult:
-        return CycleResult(v, self.phase, reason, in_contact, x, x_d, f_c, bv, self.x_fd, est)
+        n = self.normal
+        st = self._slide_step if self.phase == PHASE_SLIDE else None
+        if st is None:
+            return CycleResult(v, self.phase, reason, in_contact, x, x_d, f_c, bv, self.x_fd,
+                               est, normal=(float(n[0]), float(n[1]), float(n[2])))
+        w = st.w * min(1.0, self.cfg.safety.max_speed / max(float(np.linalg.norm(st.w)),
+                                                             1e-12))
+        return CycleResult(v, self.phase, reason, in_contact, x, x_d, f_c, bv, self.x_fd, est,
+                           (float(w[0]), float(w[1]), float(w[2])),
+                           (float(n[0]), float(n[1]), float(n[2])), st.path_s, st.path_err)

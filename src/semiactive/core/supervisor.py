@@ -48,7 +48,10 @@ class Measurement:
     compare position and force at the same instant. ``force_arrival``: when the newest force
     sample arrived at the host [s], same clock (None: judge staleness by when the loop first
     saw a new sample). Staleness is judged from arrival stamps, so a stall of the loop's own
-    process (an overrun) does not read as a silent sensor.
+    process (an overrun) does not read as a silent sensor. ``position``, ``velocity``: the TCP
+    position [m] and linear speed [m/s] (3,), base frame; ``force_vector``: the bias-free force
+    on the tool (3,) [N], base frame (a slide trial's path and normal estimate; None: not
+    given).
     """
 
     t: float
@@ -61,6 +64,9 @@ class Measurement:
     protective_stop: bool = False
     state_t: float | None = None
     force_arrival: float | None = None
+    position: tuple[float, float, float] | None = None
+    velocity: tuple[float, float, float] | None = None
+    force_vector: tuple[float, float, float] | None = None
 
 
 @dataclass(frozen=True)
