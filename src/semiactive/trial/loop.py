@@ -48,6 +48,7 @@ from semiactive.core import supervisor as safety
 from semiactive.core.pipeline import (
     PHASE_DONE,
     PHASE_RETRACT,
+    PHASE_SLIDE,
     PHASE_STOPPED,
     PHASE_ZERO,
     ContactPipeline,
@@ -61,6 +62,7 @@ from semiactive.core.timing import RemoteClock
 from semiactive.trial.ports import Clock, RobotPort, SensorPort
 from semiactive.trial.rows import PlaceholderResult, trial_row
 
+ZERO_TWIST = [0.0] * 6
 RETRACT_TIMEOUT = 15.0  # [s] a retract after a stop gives up after this long
 PROGRESS_INTERVAL = 0.1  # [s] between progress callbacks (a display draws at its own pace)
 FAILURE_WAIT = 0.03  # [s] how long a failed command waits for the safety bits
@@ -143,11 +145,32 @@ class _Meter:
         self.bias = [0.0] * 6
         self.delay = force_delay
         self.t0 = t0
+        # a slide trial measures along the estimated normal (follow_normal): travel then
+        # accumulates n . dp from the start pose, force is -n . f
+        self.normal = list(axis)
+        self.follow_normal = False
+        self._s = 0.0
+        self._p = list(self.start)
 
     def travel(self, st) -> tuple[float, float]:
-        a, q, v, s0 = self.axis, st.pose, st.speed, self.start
+        """(travel [m], its rate [m/s]) toward the surface: along the axis from the start
+        pose, or (a slide) the sum of ``n . dp`` over the cycles, along the normal each had."""
+        q, v = st.pose, st.speed
+        if self.follow_normal:
+            n, p = self.normal, self._p
+            self._s += n[0] * (q[0] - p[0]) + n[1] * (q[1] - p[1]) + n[2] * (q[2] - p[2])
+            self._p = [float(q[0]), float(q[1]), float(q[2])]
+            return self._s, n[0] * v[0] + n[1] * v[1] + n[2] * v[2]
+        a, s0 = self.axis, self.start
         s = (q[0] - s0[0]) * a[0] + (q[1] - s0[1]) * a[1] + (q[2] - s0[2]) * a[2]
         return s, v[0] * a[0] + v[1] * a[1] + v[2] * a[2]
+
+    def along(self, v: float, tangential=(0.0, 0.0, 0.0)) -> list[float]:
+        """The speedL twist (6,) [m/s, rad/s], base frame: ``v`` toward the surface along the
+        axis (or the normal of a slide) plus the ``tangential`` speed (3,)."""
+        n = self.normal if self.follow_normal else self.axis
+        return [n[0] * v + tangential[0], n[1] * v + tangential[1], n[2] * v + tangential[2],
+                0.0, 0.0, 0.0]
 
     def force(self, sample, now: float):
         """(F [N], force_t [s rel. t0], valid, base-frame wrench, age [s])."""
@@ -158,6 +181,9 @@ class _Meter:
         f = p[0] * w[0] + p[1] * w[1] + p[2] * w[2]
         wb = [r_[0] * w[0] + r_[1] * w[1] + r_[2] * w[2] for r_ in r] + \
             [r_[0] * w[3] + r_[1] * w[4] + r_[2] * w[5] for r_ in r]
+        if self.follow_normal:
+            n = self.normal
+            f = -(n[0] * wb[0] + n[1] * wb[1] + n[2] * wb[2])
         t_meas = sample.t_host - self.delay
         return f, t_meas - self.t0, bool(sample.valid), wb, now - t_meas
 
@@ -175,7 +201,7 @@ class _Meter:
         w = getattr(st, "force", None)
         if w is None or len(w) < 3 or not all(math.isfinite(v) for v in w[:3]):
             return None
-        a = self.axis
+        a = self.normal if self.follow_normal else self.axis
         return -(a[0] * w[0] + a[1] * w[1] + a[2] * w[2])
 
 
@@ -200,7 +226,6 @@ def run_loop(cfg, robot: RobotPort, sensor: SensorPort, clock: Clock, rec: RowSi
     out.t0 = t0 = clock.now()
     start = robot.read()
     meter = _Meter(cfg, start.pose, force_delay, t0)
-    axis = meter.axis
     rclock = RemoteClock()
     stopped = False
     pipe: ContactPipeline | None = None
@@ -231,6 +256,8 @@ def run_loop(cfg, robot: RobotPort, sensor: SensorPort, clock: Clock, rec: RowSi
             bound = t_start + trial_time_bound(cfg)
             pipe = ContactPipeline(cfg, estimator, start_time=t_start - t0,
                                    noise_sigma=out.noise_sigma)
+            sliding = pipe.slide is not None
+            meter.follow_normal = sliding
             check = SensorCheck(cfg.controller.force_setpoint, out.noise_sigma,
                                 check_limits(cfg), tcp_offset=out_tcp_offset[0])
             config_changed = getattr(sensor, "configuration_changed", None)
@@ -260,6 +287,8 @@ def run_loop(cfg, robot: RobotPort, sensor: SensorPort, clock: Clock, rec: RowSi
                 if poll is not None:
                     poll()  # what the kernel queued, now (a stall of ours is not silence)
                 sample = sensor.latest()
+                if sliding:
+                    meter.normal = pipe.normal.tolist()
                 s, sdot = meter.travel(st)
                 f, ft, ok, wb, age = meter.force(sample, now)
                 t = now - t0
@@ -267,7 +296,10 @@ def run_loop(cfg, robot: RobotPort, sensor: SensorPort, clock: Clock, rec: RowSi
                 m = Measurement(t, s, sdot, f, ft, ok,
                                 robot_ok=st.connected and st.program_running,
                                 protective_stop=st.protective_stop, state_t=st_t,
-                                force_arrival=meter.arrival(sample))
+                                force_arrival=meter.arrival(sample),
+                                position=tuple(st.pose[:3]) if sliding else None,
+                                velocity=tuple(st.speed[:3]) if sliding else None,
+                                force_vector=tuple(wb[:3]) if sliding else None)
                 c0 = time.perf_counter_ns()
                 res = pipe.step(m)
                 dus = (time.perf_counter_ns() - c0) / 1000.0
@@ -277,8 +309,10 @@ def run_loop(cfg, robot: RobotPort, sensor: SensorPort, clock: Clock, rec: RowSi
                     why = config_changed() if config_changed is not None else None
                     if why is None and ok:
                         x_f, xdot_f = pipe.motion_at(ft, s, sdot)
-                        if check.update(f, x_f, xdot_f, res.in_contact,
-                                        Prediction.from_estimate(res.estimate),
+                        # sliding, the travel is no reliable depth: no model residual
+                        model = None if res.phase == PHASE_SLIDE \
+                            else Prediction.from_estimate(res.estimate)
+                        if check.update(f, x_f, xdot_f, res.in_contact, model,
                                         meter.robot_force(st)) is not None:
                             why = check.detail
                     if why is not None:
@@ -288,16 +322,16 @@ def run_loop(cfg, robot: RobotPort, sensor: SensorPort, clock: Clock, rec: RowSi
                 out.step_us.append(dus)
                 if res.phase in (PHASE_STOPPED, PHASE_DONE):
                     stop_robot()
-                    rec.write(trial_row(t, st.pose, st.speed, wb, axis, 0.0, s, sdot, f, res,
+                    rec.write(trial_row(t, st.pose, st.speed, wb, ZERO_TWIST, s, sdot, f, res,
                                         fd, age, dus, st_t))
                     reason = pipe.stop_reason
                     break
-                sent = res.v_cmd
-                if not robot.send(res.v_cmd, res.f_c):
+                sent = meter.along(res.v_cmd, res.v_tan)
+                if not robot.send(sent, res.f_c):
                     stop_robot()
                     pipe.stop(_failure_reason(robot, clock))
-                    sent = 0.0
-                rec.write(trial_row(t, st.pose, st.speed, wb, axis, sent, s, sdot, f, res, fd,
+                    sent = ZERO_TWIST
+                rec.write(trial_row(t, st.pose, st.speed, wb, sent, s, sdot, f, res, fd,
                                     age, dus, st_t))
                 if progress is not None and now - last_progress >= PROGRESS_INTERVAL:
                     last_progress = now
@@ -373,7 +407,7 @@ def _zero(cfg, robot, sensor, clock, rec, meter, rclock, estimator, interrupts,
         robot.kick()
         s, sdot = meter.travel(st)
         f, _, _, wb, age = meter.force(sample, now)
-        rec.write(trial_row(now - t0, st.pose, st.speed, wb, meter.axis, 0.0, s, sdot, f,
+        rec.write(trial_row(now - t0, st.pose, st.speed, wb, ZERO_TWIST, s, sdot, f,
                             PlaceholderResult(PHASE_ZERO, est0), fd, age, 0.0))
         next_t += period
         clock.sleep_until(next_t)
@@ -446,10 +480,11 @@ def _retract(cfg, robot, sensor, clock, rec, meter, estimator, interrupts,
         if not math.isfinite(v) or abs(v) > cfg.safety.max_speed:
             robot.speed_stop()
             return "retract command out of limits"
-        if not robot.send(v, 0.0):
+        twist = meter.along(v)
+        if not robot.send(twist, 0.0):
             robot.speed_stop()
             return "speedL refused during the retract"
-        rec.write(trial_row(now - out.t0, st.pose, st.speed, wb, meter.axis, v, s, sdot, f,
+        rec.write(trial_row(now - out.t0, st.pose, st.speed, wb, twist, s, sdot, f,
                             PlaceholderResult(PHASE_RETRACT, estimator.estimate, v), fd, age,
                             0.0))
         deadline += period

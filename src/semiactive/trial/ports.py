@@ -59,10 +59,12 @@ class RobotPort(Protocol):
 
     def read(self) -> RobotStateView: ...
 
-    def send(self, v_axis: float, f_c: float) -> bool:
-        """Command the axis speed ``v_axis`` [m/s] (speedL along the contact axis). ``f_c`` is
-        the commanded force [N] of eq. (3); only a force-driven plant (the paper's eq. (1)
-        simulation) uses it. False when the command did not reach a running program."""
+    def send(self, twist: Sequence[float], f_c: float) -> bool:
+        """Command the TCP twist (6,) [m/s, rad/s], base frame (speedL): the force law's speed
+        along the contact axis or normal, plus a slide's tangential speed. ``f_c`` is the
+        commanded force [N] of eq. (3) along the axis; only a force-driven plant (the paper's
+        eq. (1) simulation) uses it. False when the command did not reach a running
+        program."""
         ...
 
     def speed_stop(self) -> bool: ...

@@ -35,11 +35,17 @@ SCALAR_COLUMNS = (
     "k_hat",      # stiffness estimate [N/m]
     "b_hat",      # damping estimate [N s/m]
     "x0_hat",     # surface offset estimate [m]
-    "phase",      # 0 zero, 1 approach, 2 contact, 3 retract, 4 done, 5 stopped
+    "phase",      # 0 zero, 1 approach, 2 contact, 3 retract, 4 done, 5 stopped, 6 slide
     "in_contact",  # 0/1
     "force_age",  # age of the force sample at the cycle [s]
     "step_us",    # pipeline time of this cycle [us]
     "state_t",    # when the robot state of this row was measured [s, trial time]
+    "n_x",        # unit inward normal the force law acts along, base frame (a slide: the
+    "n_y",        #   estimate; otherwise the axis; nan outside the pipeline)
+    "n_z",
+    "path_s",     # slide: reference arc length along the path [m] (nan outside a slide)
+    "path_err",   # slide: distance from the reference in the task plane [m]
+    "F_t",        # force across the normal (friction) [N]
 )
 COLUMNS: tuple[str, ...] = ("timestamp",) + tuple(
     f"{name}_{i}" for name in VECTOR_COLUMNS for i in range(6)) + SCALAR_COLUMNS

@@ -16,21 +16,31 @@ class PlaceholderResult:
         self.f_c = self.bv = self.x_d = 0.0
         self.x_fd = math.nan
         self.in_contact = False
+        self.normal = (math.nan, math.nan, math.nan)
+        self.path_s = self.path_err = math.nan
 
 
-def trial_row(t, pose, speed, wrench, axis, v_cmd, s, sdot, force, res, fd, age, step_us,
+def trial_row(t, pose, speed, wrench, cmd, s, sdot, force, res, fd, age, step_us,
               state_t: float = math.nan) -> list[float]:
     """The row for one cycle in :data:`semiactive.trial.recorder.COLUMNS` order.
 
     t [s] from the trial start; pose, speed: TCP as reported (base frame); wrench: the
-    bias-free force/torque in the base frame [N, N m]; axis: contact axis (base frame);
-    v_cmd: the axis speed actually sent [m/s]; s, sdot: travel along the axis [m, m/s];
-    force: contact force along the axis [N]; res: the cycle's result; fd: F_d [N]; age:
-    sample age at the cycle [s]; step_us: pipeline time [us]; state_t: when the robot state
-    was measured [s, trial time] (its controller timestamp mapped onto the host clock)."""
+    bias-free force/torque in the base frame [N, N m]; cmd: the speedL twist actually sent
+    (6,) [m/s, rad/s], base frame; s, sdot: travel toward the surface [m, m/s]; force:
+    contact force along the axis (a slide: the estimated normal) [N]; res: the cycle's
+    result; fd: F_d [N]; age: sample age at the cycle [s]; step_us: pipeline time [us];
+    state_t: when the robot state was measured [s, trial time] (its controller timestamp
+    mapped onto the host clock). F_t: the force across the normal (friction) [N]."""
     est = res.estimate
-    cmd = [a * v_cmd for a in axis] + [0.0, 0.0, 0.0]
-    return ([t] + list(pose) + list(speed) + list(wrench) + cmd
+    n = res.normal
+    fx, fy, fz = wrench[0], wrench[1], wrench[2]
+    if math.isfinite(n[0]):
+        fn = fx * n[0] + fy * n[1] + fz * n[2]
+        f_t = math.sqrt(max(0.0, fx * fx + fy * fy + fz * fz - fn * fn))
+    else:
+        f_t = math.nan
+    return ([t] + list(pose) + list(speed) + list(wrench) + list(cmd)
             + [s, res.x, sdot, force, res.f_c, fd, res.x_d, res.x_fd, res.bv, res.v_cmd,
                est.k, est.b, est.x0, float(res.phase), float(res.in_contact), age, step_us,
-               state_t])
+               state_t, float(n[0]), float(n[1]), float(n[2]), res.path_s, res.path_err,
+               f_t])

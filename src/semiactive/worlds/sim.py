@@ -39,6 +39,7 @@ from semiactive.core.pipeline import build_estimator
 from semiactive.models.environment import make_contact_model
 from semiactive.models.robot import ForceDrivenMass, SpeedLRobot, WorkCell, start_pose_above
 from semiactive.models.sensor import SensorErrors, SimForceSensor, measurement_delay
+from semiactive.models.surface import Friction, make_surface
 from semiactive.trial.loop import ListSink, LoopOutcome, run_loop
 from semiactive.trial.recorder import COLUMNS
 from semiactive.worlds.optoforce.codec import ForceSample
@@ -104,15 +105,20 @@ class SimWorld:
         self.contact = make_contact_model(env.model, env.stiffness, env.damping, env.exponent)
         sc = cfg.sensor
         drawn = float(rng.uniform(0.0, 1.0 / sc.rate_hz))
+        axis = np.asarray(cfg.robot.axis, dtype=float)
+        self.axis = axis / np.linalg.norm(axis)
+        # a surface that pushes back off the axis (tilted, curved, friction) is sensed as a
+        # force vector, base frame; a flat frictionless wall as the force along the axis
+        self.vector = env.shape != "plane" or env.normal is not None \
+            or env.friction > 0.0 or env.viscous_friction > 0.0
         self.sensor = SimForceSensor(sc.rate_hz, SensorErrors.from_config(cfg), sc.lowpass_hz,
                                      sc.latency,
                                      phase=drawn if sensor_phase is None else sensor_phase,
-                                     seed=int(rng.integers(2**31)))
+                                     seed=int(rng.integers(2**31)),
+                                     direction=-self.axis if self.vector else None)
         self._tick_phase = tick_phase
         self._rng = rng
         self._pos_noise = env.position_noise
-        axis = np.asarray(cfg.robot.axis, dtype=float)
-        self.axis = axis / np.linalg.norm(axis)
         self._axis_l = self.axis.tolist()
         # sensor frame = R^T base frame
         self._rot_t = np.asarray(cfg.sensor.rotation, dtype=float).T
@@ -132,12 +138,16 @@ class SimWorld:
         surface_point = START_POSITION + cfg.robot.start_distance * self.axis
         self.robot = SpeedLRobot(pose=start_pose_above(self.axis, surface_point,
                                                        cfg.robot.start_distance).tolist())
-        self.cell = WorkCell(self.robot, self.contact, self.axis, surface_point)
+        env = cfg.environment
+        self.cell = WorkCell(self.robot, self.contact, self.axis, surface_point,
+                             make_surface(env, self.axis, surface_point),
+                             Friction(env.friction, env.viscous_friction))
         self.t_tick = float(self._rng.uniform(-self.tick, 0.0))  # robot tick phase
         if self._tick_phase is not None:
             self.t_tick = self._tick_phase - self.tick
-        self.sensor.observe(self.t_tick - self.sensor.period, 0.0)
-        self._pending: list[tuple[float, float | None]] = []  # (arrival, axis speed | stop)
+        self.sensor.observe(self.t_tick - self.sensor.period,
+                            np.zeros(3) if self.vector else 0.0)
+        self._pending: list[tuple[float, np.ndarray | None]] = []  # (arrival, twist | stop)
         self._controller_tick()
         self.truth = {"plant": "speedl", "surface_s": cfg.robot.start_distance}
 
@@ -158,15 +168,15 @@ class SimWorld:
         """One controller cycle at ``t_tick``: the state measured now is published, the
         commands that arrived by now are latched, and the motion runs to the next tick (so a
         command shows in the state one tick after it was latched, as on a UR)."""
-        self.sensor.observe(self.t_tick, self.cell.contact_force())
+        self.sensor.observe(self.t_tick, self.cell.wrench_base()[:3] if self.vector
+                            else self.cell.contact_force())
         self._publish()
         while self._pending and self._pending[0][0] <= self.t_tick:
             _, v = self._pending.pop(0)
             if v is None:
                 self.robot.stop(self.cfg.robot.stop_deceleration)
             else:
-                self.robot.speed_l(np.concatenate([self.axis * v, np.zeros(3)]),
-                                   self.cfg.robot.acceleration)
+                self.robot.speed_l(v, self.cfg.robot.acceleration)
         self.cell.tick(self.tick)
 
     def _advance_speedl(self, t: float) -> None:
@@ -210,11 +220,12 @@ class SimWorld:
             pose = [p + n * c for p, c in zip(pose[:3], self._axis_l)] + pose[3:]
         return SimState(self.t, CONTROLLER_UPTIME + t_tick, pose, speed)
 
-    def send(self, v_axis: float, f_c: float) -> bool:
+    def send(self, twist, f_c: float) -> bool:
         if self.paper:
             self._f_c = f_c
         else:
-            self._pending.append((self.t + self.cfg.robot.transport_delay, v_axis))
+            self._pending.append((self.t + self.cfg.robot.transport_delay,
+                                  np.asarray(twist, dtype=float)))
         return True
 
     def speed_stop(self) -> bool:
@@ -247,7 +258,8 @@ class SimWorld:
             return None
         if r.counter != self._sample_for:
             self._sample_for = r.counter
-            f = self._rot_t @ (-r.force * self.axis)  # the surface pushes the tool back
+            # the surface pushes the tool back
+            f = self._rot_t @ (r.force if self.vector else -r.force * self.axis)
             self._sample = ForceSample(r.t_received, (float(f[0]), float(f[1]), float(f[2]),
                                                       0.0, 0.0, 0.0), True, r.counter,
                                        r.t_received)  # t_arrival: when it was received

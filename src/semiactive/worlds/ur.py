@@ -286,26 +286,29 @@ class URBackend:
                           int(r.getSafetyMode()), int(r.getRuntimeState()),
                           int(r.getRobotStatus()), int(r.getSafetyStatusBits()), connected)
 
-    def speed_l(self, v_axis: float) -> bool:
-        """``speedL(axis * v, acceleration, speedl_time)``; also kicks the watchdog.
-        False when the command did not reach a running program."""
+    def speed_l(self, twist) -> bool:
+        """``speedL(twist, acceleration, speedl_time)`` with a base-frame TCP twist (6,)
+        [m/s, rad/s], or a float: that speed along the axis. Also kicks the watchdog. False
+        when the command did not reach a running program."""
         c = self.rtde_c
         if c is None:
             return False
-        a = self.axis
+        if isinstance(twist, (int, float)):
+            a = self.axis
+            twist = [a[0] * twist, a[1] * twist, a[2] * twist, 0.0, 0.0, 0.0]
         try:
-            ok = bool(c.speedL([a[0] * v_axis, a[1] * v_axis, a[2] * v_axis, 0.0, 0.0, 0.0],
-                               float(self.cfg.acceleration), float(self.cfg.speedl_time)))
+            ok = bool(c.speedL([float(v) for v in twist], float(self.cfg.acceleration),
+                               float(self.cfg.speedl_time)))
         except RuntimeError:  # ur_rtde reconnecting to a controller that went away
             ok = False
         if not ok:
             self.commands_failed += 1
         return ok
 
-    def send(self, v_axis: float, f_c: float) -> bool:
-        """The trial loop's robot port: ``speedL`` along the axis (``f_c`` is for a
+    def send(self, twist, f_c: float) -> bool:
+        """The trial loop's robot port: ``speedL(twist)`` (base frame, (6,); ``f_c`` is for a
         force-driven plant only; a UR is speed-controlled)."""
-        return self.speed_l(v_axis)
+        return self.speed_l(twist)
 
     def speed_stop(self) -> bool:
         """``speedStop(stop_deceleration)``; False if it could not be sent."""

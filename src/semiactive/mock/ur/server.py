@@ -50,6 +50,7 @@ from semiactive.mock.ur.urscript import Arm, MotionError
 from semiactive.mock.ur.urscript.program import ScriptProgram
 from semiactive.models.environment import make_contact_model
 from semiactive.models.robot import SpeedLRobot, WorkCell, start_pose_above
+from semiactive.models.surface import Friction, make_surface
 from semiactive.worlds.ur_constants import (
     DASHBOARD_PORT,
     PRIMARY_PORT,
@@ -105,7 +106,8 @@ class MockServer(SocketLoop, WaitsForEvents):
         pose = start_pose_above(axis, surface, cfg.robot.start_distance, tool_orientation(axis))
         env = cfg.environment
         contact = make_contact_model(env.model, env.stiffness, env.damping, env.exponent)
-        self.truth = WorkCell(SpeedLRobot(pose=pose), contact, axis, surface)
+        self.truth = WorkCell(SpeedLRobot(pose=pose), contact, axis, surface, make_surface(
+            env, axis, surface), Friction(env.friction, env.viscous_friction))
         self.start_pose = pose.copy()
         self._rot = np.array(cfg.sensor.rotation, dtype=float)  # sensor -> base
         self._force_error = (CurrentForceError(cfg.simulation.seed)
