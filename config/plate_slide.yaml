@@ -25,7 +25,7 @@ learning:
 trial:
   rate_hz: 100.0
   approach_speed: 0.03
-  duration: 1.5   # contact held this long before the slide starts [s]
+  duration: 2.5   # contact held this long before the slide starts [s]: the plate settles in ~1.2 s
 safety:
   check_stiffness_margin: 1.4   # no gain set settles over x0.5..x2 at 100 Hz on a CB3
   max_force: 150.0

@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from semiactive.analysis.batch import LATE_WINDOW, STOP_NAMES, learning_n_trust, simulate_batch
+from semiactive.analysis.slide_check import slide_report
 from semiactive.analysis.stability import Analysis, analyse
 from semiactive.config import Config, updated
 from semiactive.core.pipeline import PHASE_CONTACT
@@ -181,6 +182,10 @@ def nonlinear_verdict(cfg: Config) -> Verdict:
             failures.append(f"nonlinear model: {kind} at {rs[0].case()}"
                             + (f" and {len(rs) - 1} more of {len(runs)} runs" if len(rs) > 1
                                else ""))
+        if cfg.slide.path != "none":
+            slide_notes, slide_failures = slide_report(cfg)
+            notes += slide_notes
+            failures += slide_failures
     else:
         notes.append("nonlinear model not run: the batch simulator models the speedl plant "
                      "only; the verdict is the linear one")

@@ -318,8 +318,8 @@ class SlideConfig(_Section):
     """Sliding along the surface after the impact (``path`` none: hold still, one axis)."""
 
     path: Literal["none", "line", "arc", "waypoints"] = _f(
-        "none", "none, line, arc or waypoints: the tangential path after trial.duration of "
-        "contact (semiactive slide)")
+        "none", "none, line, arc or waypoints: the tangential path followed after "
+        "trial.duration of contact (docs/sliding.md)")
     speed: Num = _f(0.02, "tangential path speed, at most safety.max_speed [m/s]", gt=0.0)
     accel: Num = _f(0.1, "tangential path acceleration [m/s^2]", gt=0.0, le=10.0)
     heading_deg: Num = _f(0.0, "line/arc: initial direction in the task frame's x-y plane "

@@ -9,17 +9,18 @@ forces [N] (the force the surface applies to the tool), positions [m].
 
 * The path direction is the chord from the surface point of an earlier cycle to the current
   one. The surface point is the TCP minus the depth along the normal, the depth being the
-  friction-free normal force over the learned stiffness: without that correction the normal
-  loop's own motion tilts the chord. The chord's raw direction is used: projecting it off the
-  current estimate would make every estimate a fixed point.
-* Chord length: friction seen through an estimate off by ``e`` changes the measured normal
-  force by ``mu F e``; the force loop turns that into a depth change ``mu F e / k``, which
-  over a chord of length ``L`` tilts the chord, and the next estimate, by
-  ``mu (F / k) e / L``. The loop is stable when ``L > mu x depth``; the chord is
-  :data:`CHORD_GAIN` times the measured friction ratio times the depth, at least
-  :data:`CHORD` and at most :data:`CHORD_MAX` (measured in simulation: with a fixed 1 mm
-  chord the estimate diverged at mu = 0.2 on the plate; with this rule it holds the normal
-  force within 3 % at mu = 0.5 on the plate and 7 % on the ball).
+  magnitude of the push over the learned stiffness: without that correction the normal
+  loop's own motion tilts the chord. The magnitude depends on no estimate; friction makes it
+  read ``sqrt(1 + mu^2)`` too deep, a fixed factor on depth *changes* (a depth from the
+  force along the estimate, or with friction removed, closes a loop through friction: its
+  gain is ``mu depth / L``, and it rang or diverged in simulation at mu >= 0.2). The chord's
+  raw direction is used: projecting it off the current estimate would make every estimate a
+  fixed point.
+* Chord length: :data:`CHORD_GAIN` times the measured friction ratio times the depth, at
+  least :data:`CHORD` and at most :data:`CHORD_MAX`; a longer chord averages out the normal
+  loop's transients where friction makes the force sensitive to them (measured in
+  simulation, 10 deg plate, 20 mm/s: the estimate within 0.5 deg of the normal at mu = 0 to
+  0.5; a fixed 2 mm chord let it swing 17 deg at mu = 0.5).
 * On a curved surface the chord is a secant: it is parallel to the tangent at its midpoint,
   so the estimate lags by half a chord (0.9 deg for 4 mm on a 130 mm radius).
 * The direction is filtered (first order, time constant ``tau``, on the unit sphere) and
@@ -38,8 +39,7 @@ import numpy as np
 CHORD = 4e-3
 #: longest chord [m]
 CHORD_MAX = 0.02
-#: chord length per (friction ratio x depth): the estimate is stable for a chord longer than
-#: mu x depth (below)
+#: chord length per (friction ratio x depth) (module docstring)
 CHORD_GAIN = 2.0
 #: positions kept to find the chord
 HISTORY = 256
@@ -95,21 +95,21 @@ class NormalEstimator:
         loaded = loaded and bool(np.all(np.isfinite(push))) and f_n >= self.min_force
         if not loaded:
             if sliding:
-                self._pos.append((p, self._depth(f_n, stiffness)))
+                self._pos.append((p, self._depth(float(np.linalg.norm(push)), stiffness)))
             return self.normal
         g, t = push, None
         if sliding:
+            # the depth from the magnitude of the push: it does not depend on any estimate
+            # (a depth from the force along the estimate, or with friction removed along
+            # the chord, closes a loop through friction that rang in simulation); with
+            # friction it reads sqrt(1 + mu^2) too deep, a fixed factor on depth changes
+            depth = self._depth(float(np.linalg.norm(push)), stiffness)
             f_t = push - f_n * self.normal
             ratio = float(np.linalg.norm(f_t)) / f_n  # ~ mu while sliding
-            depth = self._depth(f_n, stiffness)
             self.chord = min(CHORD_MAX, max(CHORD, CHORD_GAIN * ratio * depth))
-            for _ in range(2):  # the depth from the friction-free force, then the chord again
-                t = self.tangent(p, depth)
-                if t is None:
-                    break
+            t = self.tangent(p, depth)
+            if t is not None:
                 g = push - (push @ t) * t
-                f_n = float(np.linalg.norm(g))
-                depth = self._depth(f_n, stiffness)
             self._pos.append((p, depth))
         n = float(np.linalg.norm(g))
         # sliding without a chord yet, friction already pulls: no update until one is seen

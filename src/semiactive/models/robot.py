@@ -28,6 +28,10 @@ import numpy as np
 from semiactive.models.environment import ContactModel
 from semiactive.models.surface import Friction, Plane, Surface
 
+#: where the TCP starts above the surface in the simulator and the mock [m], base frame (a
+#: plausible UR10 position)
+START_POSITION = (-0.1, -0.5, 0.3)
+
 
 def _slew3(cur: np.ndarray, tgt: np.ndarray, max_step: float) -> np.ndarray:
     """Move each 3-vector of ``cur`` toward ``tgt`` by at most ``max_step`` (Euclidean norm).

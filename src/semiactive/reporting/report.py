@@ -19,7 +19,9 @@ from semiactive.trial.recorder import read_csv, read_json_object, read_summary, 
 OVERLAY_COLUMNS = ("timestamp", "phase", "s", "x", "F", "F_d")
 METRICS = ("mode", "stop_reason", "contact_time_s", "peak_force_N", "overshoot_pct",
            "settling_time_s", "contact_losses", "final_force_N", "k_e_estimate",
-           "b_e_estimate", "samples", "loop.rate_hz", "loop.period_ms_p50",
+           "b_e_estimate", "samples", "slide_time_s", "slide_length_m",
+           "slide_force_rms_err_N", "slide_force_max_err_N", "slide_contact_losses",
+           "slide_path_rms_err_m", "slide_path_max_err_m", "loop.rate_hz", "loop.period_ms_p50",
            "loop.period_ms_p99", "loop.overruns", "loop.step_us_p50", "loop.step_us_p99")
 CONFIG_KEYS = (("controller", "lambda"), ("controller", "bf"), ("controller", "bv_max"),
                ("controller", "force_setpoint"), ("environment", "model"),

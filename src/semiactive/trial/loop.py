@@ -257,6 +257,7 @@ def run_loop(cfg, robot: RobotPort, sensor: SensorPort, clock: Clock, rec: RowSi
             pipe = ContactPipeline(cfg, estimator, start_time=t_start - t0,
                                    noise_sigma=out.noise_sigma)
             sliding = pipe.slide is not None
+            slid = False
             meter.follow_normal = sliding
             check = SensorCheck(cfg.controller.force_setpoint, out.noise_sigma,
                                 check_limits(cfg), tcp_offset=out_tcp_offset[0])
@@ -309,9 +310,10 @@ def run_loop(cfg, robot: RobotPort, sensor: SensorPort, clock: Clock, rec: RowSi
                     why = config_changed() if config_changed is not None else None
                     if why is None and ok:
                         x_f, xdot_f = pipe.motion_at(ft, s, sdot)
-                        # sliding, the travel is no reliable depth: no model residual
-                        model = None if res.phase == PHASE_SLIDE \
-                            else Prediction.from_estimate(res.estimate)
+                        # once the tool has slid, the travel is no reliable depth (the
+                        # surface under the tool moved): no model residual from then on
+                        slid = slid or res.phase == PHASE_SLIDE
+                        model = None if slid else Prediction.from_estimate(res.estimate)
                         if check.update(f, x_f, xdot_f, res.in_contact, model,
                                         meter.robot_force(st)) is not None:
                             why = check.detail

@@ -37,6 +37,7 @@ import numpy as np
 from semiactive.config import Config
 from semiactive.core.pipeline import build_estimator
 from semiactive.models.environment import make_contact_model
+from semiactive.models.robot import START_POSITION as MODEL_START
 from semiactive.models.robot import ForceDrivenMass, SpeedLRobot, WorkCell, start_pose_above
 from semiactive.models.sensor import SensorErrors, SimForceSensor, measurement_delay
 from semiactive.models.surface import Friction, make_surface
@@ -44,7 +45,7 @@ from semiactive.trial.loop import ListSink, LoopOutcome, run_loop
 from semiactive.trial.recorder import COLUMNS
 from semiactive.worlds.optoforce.codec import ForceSample
 
-START_POSITION = np.array([-0.1, -0.5, 0.3])  # a plausible UR10 TCP position [m], base frame
+START_POSITION = np.array(MODEL_START)  # [m], base frame
 CONTROLLER_UPTIME = 1000.0  # [s] the simulated controller's clock at simulation time 0
 
 

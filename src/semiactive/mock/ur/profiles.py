@@ -36,7 +36,6 @@ PROFILES = {
 
 #: a UR10 near its home configuration, pointing down [rad]
 UR10_HOME_Q = (0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0)
-START_POSITION = (-0.1, -0.5, 0.3)  # m, base frame: where the TCP starts above the surface
 
 
 def tool_orientation(axis: np.ndarray) -> np.ndarray:

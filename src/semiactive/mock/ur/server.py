@@ -42,14 +42,14 @@ from semiactive.mock.ur.kinematics import MODELS
 from semiactive.mock.ur.machine import UNLOCK_DELAY, IdleProgram, Machine
 from semiactive.mock.ur.outputs import ControllerIO, CurrentForceError
 from semiactive.mock.ur.primary_port import PrimarySession, Streams
-from semiactive.mock.ur.profiles import PROFILES, START_POSITION, UR10_HOME_Q, tool_orientation
+from semiactive.mock.ur.profiles import PROFILES, UR10_HOME_Q, tool_orientation
 from semiactive.mock.ur.rtde_session import RtdeSession
 from semiactive.mock.ur.script_port import ScriptSession
 from semiactive.mock.ur.sockets import CATCH_UP_TICKS, Conn, SocketLoop
 from semiactive.mock.ur.urscript import Arm, MotionError
 from semiactive.mock.ur.urscript.program import ScriptProgram
 from semiactive.models.environment import make_contact_model
-from semiactive.models.robot import SpeedLRobot, WorkCell, start_pose_above
+from semiactive.models.robot import START_POSITION, SpeedLRobot, WorkCell, start_pose_above
 from semiactive.models.surface import Friction, make_surface
 from semiactive.worlds.ur_constants import (
     DASHBOARD_PORT,
