@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from semiactive.core.pipeline import PHASE_APPROACH, PHASE_CONTACT, PHASE_NAMES
+from semiactive.core.pipeline import HOLDING, PHASE_APPROACH, PHASE_NAMES
 from semiactive.trial.metrics import BAND
 
 #: the trial.csv columns a trial figure reads
@@ -22,7 +22,7 @@ FIGURE_COLUMNS = ("timestamp", "phase", "in_contact", "s", "x", "x_d", "x_fd", "
                   "k_hat", "b_hat")
 #: background of each phase (pipeline.PHASE_NAMES); light, but each one visibly off white
 PHASE_COLOURS = {0: "#e0d4f5", 1: "#cfe0fc", 2: "#cdebd6", 3: "#fde4a8", 4: "#d2d5da",
-                 5: "#f7c3bd"}
+                 5: "#f7c3bd", 6: "#c9ece9"}
 
 
 def figure_data(cols: dict[str, np.ndarray], force_setpoint: float) -> dict[str, np.ndarray]:
@@ -44,7 +44,7 @@ def figure_data(cols: dict[str, np.ndarray], force_setpoint: float) -> dict[str,
     surf = surf[np.isfinite(surf)]
     s0 = float(surf[0]) if surf.size else np.nan
     ref0 = s0 if np.isfinite(s0) else 0.0
-    hold = ph == PHASE_CONTACT
+    hold = np.isin(ph, HOLDING)  # the hold, and a slide's force-controlled phase
     free = (ph == PHASE_APPROACH) | (hold & ~contact)
     nan = np.full_like(t, np.nan)
     first = np.flatnonzero(contact & hold)
