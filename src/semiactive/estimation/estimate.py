@@ -9,7 +9,8 @@ x is the penetration [m] (commanded surface at x = 0), xdot [m/s], F the contact
 
 Sample validity (all estimators): a sample is rejected (not added to any sum, the
 estimate returned unchanged) unless x, xdot, F are finite with |x| <= MAX_ABS_X,
-|xdot| <= MAX_ABS_XDOT, |F| <= MAX_ABS_FORCE (``valid_sample``).
+|xdot| <= MAX_ABS_XDOT, |F| <= MAX_ABS_FORCE (``valid_sample``, applied once for all
+estimators by ``EstimatorBase.update``).
 
 Trust rule (``Estimate.trusted``; windowed L-BFGS, RLS, batch LS): latched True, until
 ``reset``, at the first sample where (a) at least ``trust_samples`` samples are in the cost,
@@ -34,6 +35,7 @@ __all__ = [
     "TRUSTED_HELP",
     "Estimate",
     "Estimator",
+    "EstimatorBase",
     "check_z0",
     "make_estimate",
     "ratio_ok",
@@ -97,6 +99,33 @@ def valid_sample(x: float, xdot: float, force: float) -> bool:
         return abs(x) <= MAX_ABS_X and abs(xdot) <= MAX_ABS_XDOT and abs(force) <= MAX_ABS_FORCE
     except TypeError:
         return False
+
+
+class EstimatorBase:
+    """What every estimator shares: the current estimate and the sample-validity guard.
+
+    ``update`` rejects an invalid sample (``valid_sample``: the estimate is returned
+    unchanged, nothing is added) and otherwise hands the sample to ``_add``. A subclass
+    sets ``self._est`` in ``reset`` and implements ``_add``, which returns the new estimate
+    (and stores it in ``self._est``).
+    """
+
+    _est: Estimate
+
+    @property
+    def estimate(self) -> Estimate:
+        """The current estimate."""
+        return self._est
+
+    def update(self, x: float, xdot: float, force: float) -> Estimate:
+        """Add one contact sample (x [m], xdot [m/s], force [N]); return the new estimate."""
+        if not valid_sample(x, xdot, force):
+            return self._est
+        return self._add(x, xdot, force)
+
+    def _add(self, x: float, xdot: float, force: float) -> Estimate:
+        """Add one valid sample (x [m], xdot [m/s], force [N]); return the new estimate."""
+        raise NotImplementedError
 
 
 def make_estimate(z: Sequence[float], offset: bool, samples: int, trusted: bool) -> Estimate:

@@ -46,6 +46,7 @@ from semiactive.estimation.estimate import (
     MAX_ABS_XDOT,
     Estimate,
     Estimator,
+    EstimatorBase,
     check_z0,
     make_estimate,
     ratio_ok,
@@ -88,7 +89,7 @@ __all__ = [
 ]
 
 
-class RlsEstimator:
+class RlsEstimator(EstimatorBase):
     """Recursive least squares with gated exponential forgetting (the classical anchor).
 
     Covariance-form RLS in the scaled parameters theta_j = z_j / p0_j (so P(0) = I):
@@ -148,13 +149,7 @@ class RlsEstimator:
         z = [self._th[i] * self._sc[i] for i in range(len(self._th))]
         return make_estimate(z, self.offset, self._samples, self._trusted)
 
-    @property
-    def estimate(self) -> Estimate:
-        return self._est
-
-    def update(self, x: float, xdot: float, force: float) -> Estimate:
-        if not valid_sample(x, xdot, force):
-            return self._est
+    def _add(self, x: float, xdot: float, force: float) -> Estimate:
         sc = self._sc
         phi = [x * sc[0], xdot * sc[1]]
         if self.offset:
@@ -194,7 +189,7 @@ class RlsEstimator:
         return self._est
 
 
-class BatchLeastSquares:
+class BatchLeastSquares(EstimatorBase):
     """Exact least squares on all valid samples since reset (benchmark reference).
 
     Solves the normal equations (sum phi phi^T) z = sum phi F from running sums by a
@@ -224,13 +219,7 @@ class BatchLeastSquares:
         self._trusted = False
         self._est = make_estimate(self._z, self.offset, 0, False)
 
-    @property
-    def estimate(self) -> Estimate:
-        return self._est
-
-    def update(self, x: float, xdot: float, force: float) -> Estimate:
-        if not valid_sample(x, xdot, force):
-            return self._est
+    def _add(self, x: float, xdot: float, force: float) -> Estimate:
         s = self._sums
         s.add(float(x), float(xdot), float(force))
         sol = spd_solve(s.matrix(), s.vector())
@@ -244,7 +233,7 @@ class BatchLeastSquares:
         return self._est
 
 
-class FixedEstimator:
+class FixedEstimator(EstimatorBase):
     """A constant estimate (k [N/m], b [N s/m]), always trusted; counts valid samples."""
 
     def __init__(self, k: float, b: float = 0.0) -> None:
@@ -254,12 +243,7 @@ class FixedEstimator:
     def reset(self) -> None:
         self._est = Estimate(self.k, self.b, 0.0, 0, True)
 
-    @property
-    def estimate(self) -> Estimate:
-        return self._est
-
-    def update(self, x: float, xdot: float, force: float) -> Estimate:
-        if valid_sample(x, xdot, force):
-            self._est = Estimate(self.k, self.b, 0.0, self._est.samples + 1, True)
+    def _add(self, x: float, xdot: float, force: float) -> Estimate:
+        self._est = Estimate(self.k, self.b, 0.0, self._est.samples + 1, True)
         return self._est
 

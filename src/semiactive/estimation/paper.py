@@ -43,7 +43,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from semiactive.estimation.estimate import Estimate, check_z0, valid_sample
+from semiactive.estimation.estimate import Estimate, EstimatorBase, check_z0
 from semiactive.estimation.optimiser import LbfgsResult, LineSearchResult, lbfgs_minimize
 
 __all__ = ["PaperLbfgsEstimator", "sample_cost"]
@@ -68,7 +68,7 @@ def sample_cost(
     return fun
 
 
-class PaperLbfgsEstimator:
+class PaperLbfgsEstimator(EstimatorBase):
     """Algorithm 1, literal (module docstring), one run per valid contact sample.
 
     Args (units):
@@ -119,14 +119,8 @@ class PaperLbfgsEstimator:
         self.last: LbfgsResult | None = None  # the last run of Algorithm 1 (diagnostic)
         self._est = Estimate(self._z[0], self._z[1], 0.0, 0, True)
 
-    @property
-    def estimate(self) -> Estimate:
-        return self._est
-
-    def update(self, x: float, xdot: float, force: float) -> Estimate:
-        """Run Algorithm 1 on this sample's cost from the current estimate."""
-        if not valid_sample(x, xdot, force):
-            return self._est
+    def _add(self, x: float, xdot: float, force: float) -> Estimate:
+        """Run Algorithm 1 on this (valid) sample's cost from the current estimate."""
         self._samples += 1
         res = lbfgs_minimize(
             sample_cost(float(x), float(xdot), float(force)),

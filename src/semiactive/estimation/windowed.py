@@ -15,10 +15,10 @@ from collections.abc import Sequence
 
 from semiactive.estimation.estimate import (
     Estimate,
+    EstimatorBase,
     check_z0,
     make_estimate,
     ratio_ok,
-    valid_sample,
 )
 from semiactive.estimation.lsq import MIN_INFO, RunningSums, conditional_info, spd_solve
 from semiactive.estimation.optimiser import dot, lbfgs_minimize
@@ -26,7 +26,7 @@ from semiactive.estimation.optimiser import dot, lbfgs_minimize
 __all__ = ["LbfgsEstimator"]
 
 
-class LbfgsEstimator:
+class LbfgsEstimator(EstimatorBase):
     """The paper's Algorithm 1 on a windowed least-squares cost, warm-started every sample.
 
     Each ``update`` adds the sample to running sums and runs L-BFGS (``lbfgs_minimize``)
@@ -137,10 +137,6 @@ class LbfgsEstimator:
         self.b_free = False  # b estimated in the last update (diagnostic)
         self._est = make_estimate(self._z, self.offset, 0, False)
 
-    @property
-    def estimate(self) -> Estimate:
-        return self._est
-
     def _push(self, x: float, v: float, f: float) -> None:
         sums = self._sums
         w = self.window
@@ -191,9 +187,7 @@ class LbfgsEstimator:
             free.append(2)
         return free
 
-    def update(self, x: float, xdot: float, force: float) -> Estimate:
-        if not valid_sample(x, xdot, force):
-            return self._est
+    def _add(self, x: float, xdot: float, force: float) -> Estimate:
         self._samples += 1
         self._push(float(x), float(xdot), float(force))
         free = self._free()
