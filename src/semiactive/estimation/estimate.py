@@ -32,7 +32,10 @@ __all__ = [
     "MAX_ABS_FORCE",
     "MAX_ABS_X",
     "MAX_ABS_XDOT",
+    "NOISE_FLOOR",
     "TRUSTED_HELP",
+    "TRUST_REL",
+    "TRUST_SAMPLES",
     "Estimate",
     "Estimator",
     "EstimatorBase",
@@ -50,13 +53,18 @@ MAX_ABS_FORCE = 1.0e5
 """Largest accepted |F| [N]."""
 
 Z95 = 1.96
-TRUSTED_HELP = (
-    "trusted: the trust rule latched (>= 5 samples and the 95 % half-width of k <= 5 % of "
-    "k); online, a windowed estimate reaches x_fd = F_d / k only once trusted, the paper "
-    "variant always")
-"""``Estimate.trusted`` in one line, for command help and reports."""
 """Two-sided 95 % normal quantile of the trust rule."""
-
+TRUST_SAMPLES = 5
+"""Default ``trust_samples`` of the trust rule (samples in the cost)."""
+TRUST_REL = 0.05
+"""Default ``trust_rel`` of the trust rule (95 % half-width of k relative to k)."""
+NOISE_FLOOR = 1e-3
+"""Default ``noise_floor`` of the trust rule [N] (floor of the residual standard deviation)."""
+TRUSTED_HELP = (
+    f"trusted: the trust rule latched (>= {TRUST_SAMPLES} samples and the 95 % half-width of "
+    f"k <= {TRUST_REL * 100:g} % of k); online, a windowed estimate reaches x_fd = F_d / k "
+    "only once trusted, the paper variant always")
+"""``Estimate.trusted`` in one line, for command help and reports (default trust rule)."""
 
 
 @dataclass(frozen=True, slots=True)

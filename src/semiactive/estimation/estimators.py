@@ -44,6 +44,9 @@ from semiactive.estimation.estimate import (
     MAX_ABS_FORCE,
     MAX_ABS_X,
     MAX_ABS_XDOT,
+    NOISE_FLOOR,
+    TRUST_REL,
+    TRUST_SAMPLES,
     Estimate,
     Estimator,
     EstimatorBase,
@@ -116,9 +119,9 @@ class RlsEstimator(EstimatorBase):
         p0: Sequence[float] = (1e6, 1e4, 1e3),
         offset: bool = False,
         gate_xdot: float = 2e-3,
-        trust_samples: int = 5,
-        trust_rel: float = 0.05,
-        noise_floor: float = 1e-3,
+        trust_samples: int = TRUST_SAMPLES,
+        trust_rel: float = TRUST_REL,
+        noise_floor: float = NOISE_FLOOR,
     ) -> None:
         if not 0.0 < forgetting <= 1.0:
             raise ValueError("forgetting must be in (0, 1]")
@@ -202,9 +205,9 @@ class BatchLeastSquares(EstimatorBase):
     def __init__(
         self,
         offset: bool = False,
-        trust_samples: int = 5,
-        trust_rel: float = 0.05,
-        noise_floor: float = 1e-3,
+        trust_samples: int = TRUST_SAMPLES,
+        trust_rel: float = TRUST_REL,
+        noise_floor: float = NOISE_FLOOR,
     ) -> None:
         self.offset = offset
         self.trust_samples, self.trust_rel = int(trust_samples), float(trust_rel)

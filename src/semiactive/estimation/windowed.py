@@ -14,6 +14,9 @@ import math
 from collections.abc import Sequence
 
 from semiactive.estimation.estimate import (
+    NOISE_FLOOR,
+    TRUST_REL,
+    TRUST_SAMPLES,
     Estimate,
     EstimatorBase,
     check_z0,
@@ -100,9 +103,9 @@ class LbfgsEstimator(EstimatorBase):
         gate_x: float = 5e-5,
         gate_fraction: float = 0.5,
         step0: float = 1.0,
-        trust_samples: int = 5,
-        trust_rel: float = 0.05,
-        noise_floor: float = 1e-3,
+        trust_samples: int = TRUST_SAMPLES,
+        trust_rel: float = TRUST_REL,
+        noise_floor: float = NOISE_FLOOR,
         keep_memory: bool = True,
     ) -> None:
         if not 0.0 < delta1 <= delta2 < 1.0:
