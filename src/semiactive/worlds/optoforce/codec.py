@@ -4,7 +4,7 @@ No I/O happens here; see :mod:`semiactive.worlds.optoforce.driver` for the drive
 implementations live in :mod:`.common`, :mod:`.usb_codec` and :mod:`.rdt_codec`; this module
 gathers their public names.
 
-Two transports (see ``docs/optoforce-sensor.md``):
+Two transports (see ``docs/sensor.md`` and ``docs/interfaces.md``):
 
 * USB DAQ (CDC serial, 1 Mbaud): 22-byte big-endian data frames with header
   ``AA 07 08 10``, uint16 sample counter, uint16 status, six int16 counts and a uint16
@@ -21,9 +21,14 @@ from __future__ import annotations
 
 from semiactive.worlds.optoforce.common import (
     FILTER_CUTOFF_HZ,
+    MAX_SPEED,
+    OVERLOAD_STATUS,
+    TARE,
+    UNTARE,
     ForceSample,
     checksum16,
     overload_axes,
+    overload_bit,
     rate_to_speed,
     speed_to_rate,
     validate_sensitivities,
@@ -47,6 +52,7 @@ from semiactive.worlds.optoforce.rdt_codec import (
     decode_rdt_request,
     encode_rdt_record,
     encode_rdt_request,
+    wrench_to_rdt_values,
 )
 from semiactive.worlds.optoforce.usb_codec import (
     BAUDRATE,
@@ -68,6 +74,7 @@ from semiactive.worlds.optoforce.usb_codec import (
     encode_serial_query,
     encode_serial_reply,
     encode_usb_frame,
+    wrench_to_counts,
 )
 
 __all__ = [
@@ -79,6 +86,8 @@ __all__ = [
     "DATA_HEADER",
     "FILTER_CUTOFF_HZ",
     "FRAME_LEN",
+    "MAX_SPEED",
+    "OVERLOAD_STATUS",
     "RDT_CMD_BIAS",
     "RDT_CMD_SET_FILTER",
     "RDT_CMD_SET_SPEED",
@@ -92,6 +101,8 @@ __all__ = [
     "RDT_TORQUE_SCALE",
     "SERIAL_QUERY",
     "SERIAL_REPLY_HEADER",
+    "TARE",
+    "UNTARE",
     "ForceSample",
     "RdtRecord",
     "RdtSequenceTracker",
@@ -112,7 +123,10 @@ __all__ = [
     "encode_serial_reply",
     "encode_usb_frame",
     "overload_axes",
+    "overload_bit",
     "rate_to_speed",
     "speed_to_rate",
     "validate_sensitivities",
+    "wrench_to_counts",
+    "wrench_to_rdt_values",
 ]

@@ -9,6 +9,24 @@ from typing import NamedTuple
 
 from semiactive.models.sensor import FILTER_CUTOFF_HZ
 
+#: largest SPEED byte / RDT speed data (1000 / 255 Hz, about 3.9 Hz); 0 means "stop"
+MAX_SPEED = 255
+#: device zero/bias value that tares to the current reading (USB ZERO byte, RDT bias data)
+TARE = 0xFF
+#: device zero/bias value that removes the tare
+UNTARE = 0x00
+
+
+def overload_bit(axis: int) -> int:
+    """Status-word bit of an axis' overload: axis 0 (Fx) = bit 9 ... axis 5 (Tz) = bit 4."""
+    if not 0 <= axis < 6:
+        raise ValueError(f"axis must be 0..5, got {axis}")
+    return 1 << (9 - axis)
+
+
+#: status word with all six overload bits set (0x03F0)
+OVERLOAD_STATUS = sum(overload_bit(i) for i in range(6))
+
 
 class ForceSample(NamedTuple):
     """One sample handed to the trial runner.
@@ -38,15 +56,15 @@ def _check_filter(filter_code: int) -> int:
 def rate_to_speed(rate_hz: float) -> int:
     """SPEED byte / RDT speed data for an output rate: ``round(1000 / rate_hz)``.
 
-    Raises ``ValueError`` unless the result is in 1..255 (0 means "stop" and is not a
-    rate).  The achieved rate is ``speed_to_rate(rate_to_speed(rate_hz))``.
+    Raises ``ValueError`` unless the result is in 1..``MAX_SPEED`` (0 means "stop" and is
+    not a rate).  The achieved rate is ``speed_to_rate(rate_to_speed(rate_hz))``.
     """
     rate = float(rate_hz)
     if not math.isfinite(rate) or rate <= 0:
         raise ValueError(f"rate must be a positive number of Hz, got {rate_hz!r}")
     speed = int(round(1000.0 / rate))
-    if not 1 <= speed <= 255:
-        raise ValueError(f"rate {rate_hz} Hz gives speed code {speed}, outside 1..255")
+    if not 1 <= speed <= MAX_SPEED:
+        raise ValueError(f"rate {rate_hz} Hz gives speed code {speed}, outside 1..{MAX_SPEED}")
     return speed
 
 
@@ -80,5 +98,5 @@ def validate_sensitivities(sensitivities: Sequence[float] | None) -> tuple[float
 
 
 def overload_axes(status: int) -> tuple[bool, bool, bool, bool, bool, bool]:
-    """Per-axis overload flags of a status word: bit 9 = Fx ... bit 4 = Tz."""
-    return tuple(bool(status & (1 << (9 - i))) for i in range(6))  # type: ignore[return-value]
+    """Per-axis overload flags of a status word (``overload_bit``: bit 9 = Fx ... bit 4 = Tz)."""
+    return tuple(bool(status & overload_bit(i)) for i in range(6))  # type: ignore[return-value]

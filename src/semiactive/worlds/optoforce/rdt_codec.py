@@ -71,6 +71,16 @@ def encode_rdt_record(sequence: int, counter: int, status: int, values: Sequence
     return _RDT_REC.pack(sequence & 0xFFFFFFFF, counter & 0xFFFFFFFF, status & 0xFFFFFFFF, *clipped)
 
 
+def wrench_to_rdt_values(wrench: Sequence[float]) -> list[int]:
+    """RDT int32 values of a wrench [N x3, N m x3]: force x ``RDT_FORCE_SCALE``, torque x
+    ``RDT_TORQUE_SCALE``, rounded (the inverse of the decoder's scaling; not clipped)."""
+    if len(wrench) != 6:
+        raise ValueError("need 6 values")
+    return [int(round(v * RDT_FORCE_SCALE)) for v in wrench[:3]] + [
+        int(round(v * RDT_TORQUE_SCALE)) for v in wrench[3:]
+    ]
+
+
 def _rdt_from_tuple(t: tuple[int, ...]) -> RdtRecord:
     seq, counter, status = t[0], t[1], t[2]
     values = t[3:9]

@@ -11,6 +11,8 @@ import time
 
 from semiactive.worlds.optoforce.common import (
     FILTER_CUTOFF_HZ,
+    TARE,
+    UNTARE,
     ForceSample,
     _check_filter,
     rate_to_speed,
@@ -127,7 +129,7 @@ class UdpRdtDriver(ThreadedDriver):
             if self._speed is not None:
                 self._send(RDT_CMD_SET_SPEED, self._speed)
             self._send(RDT_CMD_SET_FILTER, self.filter_code)
-            self._send(RDT_CMD_BIAS, 0xFF if self.bias else 0x00)
+            self._send(RDT_CMD_BIAS, TARE if self.bias else UNTARE)
             for _ in range(self.start_retries):
                 with self._lock:
                     self._tracker.reset()

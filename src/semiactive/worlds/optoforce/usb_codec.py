@@ -11,6 +11,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from semiactive.worlds.optoforce.common import (
+    TARE,
+    UNTARE,
     ForceSample,
     _check_filter,
     checksum16,
@@ -59,8 +61,8 @@ def encode_config_command(rate_hz: float | None, filter_code: int, zero: bool | 
     speed = 0 if not rate_hz else rate_to_speed(rate_hz)
     _check_filter(filter_code)
     if isinstance(zero, bool):
-        zero_byte = 0xFF if zero else 0x00
-    elif zero in (0, 0xFF):
+        zero_byte = TARE if zero else UNTARE
+    elif zero in (UNTARE, TARE):
         zero_byte = int(zero)
     else:
         raise ValueError(f"zero must be a bool, 0 or 255, got {zero!r}")
@@ -128,6 +130,12 @@ class UsbFrame:
 
 def _counts_to_wrench(counts: Sequence[int], sens: Sequence[float]) -> tuple[float, ...]:
     return tuple(c / s for c, s in zip(counts, sens, strict=True))
+
+
+def wrench_to_counts(wrench: Sequence[float], sensitivities: Sequence[float]) -> list[int]:
+    """Raw counts of a wrench [N x3, N m x3] at ``sensitivities`` [counts/N x3, counts/N m
+    x3], rounded (the inverse of the decoder's counts / sensitivity; not clipped)."""
+    return [round(v * k) for v, k in zip(wrench, sensitivities, strict=True)]
 
 
 def decode_usb_frame(data: bytes, sensitivities: Sequence[float]) -> UsbFrame:
