@@ -21,14 +21,13 @@ from semiactive.models.sensor import (
     LowPass,
     SensorErrors,
 )
+from semiactive.worlds.optoforce.codec import OVERLOAD_STATUS, overload_bit
 
 Source = Callable[[], Sequence[float]]
 
 RANGE_FORCE_N = 200.0
 RANGE_TORQUE_NM = 10.0
 _RANGE = (RANGE_FORCE_N,) * 3 + (RANGE_TORQUE_NM,) * 3
-#: status bits 9..4 = overload Fx..Tz
-OVERLOAD_STATUS = 0x03F0
 #: noise on the torques relative to the forces (N m per N)
 TORQUE_NOISE_SCALE = 0.01
 _MAX_LAG = 0.05  # s behind schedule before the stream skips ahead
@@ -126,7 +125,7 @@ class SignalChain:
             r = _RANGE[i]
             v = y[i]
             if v > r or v < -r:
-                bits |= 1 << (9 - i)
+                bits |= overload_bit(i)
                 y[i] = r if v > 0 else -r
         return y, bits
 

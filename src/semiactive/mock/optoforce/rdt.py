@@ -10,16 +10,19 @@ from collections.abc import Sequence
 from semiactive.mock.optoforce.chain import MockBase, Pacer, SignalChain, Source, resolve_errors
 from semiactive.models.sensor import FILTER_CUTOFF_HZ, SensorErrors
 from semiactive.worlds.optoforce.codec import (
+    MAX_SPEED,
     RDT_CMD_BIAS,
     RDT_CMD_SET_FILTER,
     RDT_CMD_SET_SPEED,
     RDT_CMD_START,
     RDT_CMD_STOP,
-    RDT_FORCE_SCALE,
     RDT_PORT,
-    RDT_TORQUE_SCALE,
+    TARE,
+    UNTARE,
+    decode_rdt_request,
     encode_rdt_record,
     speed_to_rate,
+    wrench_to_rdt_values,
 )
 
 
@@ -102,13 +105,9 @@ class MockRdtSensor(MockBase):
         self._chain.do_tare(1.0 / self.rate_hz)
 
     def _handle(self, data: bytes, addr: tuple[str, int]) -> None:
-        if len(data) != 8:
-            self.malformed += 1
-            return
-        header = int.from_bytes(data[0:2], "big")
-        command = int.from_bytes(data[2:4], "big")
-        value = int.from_bytes(data[4:8], "big")
-        if header != 0x1234:
+        try:
+            command, value = decode_rdt_request(data)
+        except ValueError:  # wrong length or header
             self.malformed += 1
             return
         if command == RDT_CMD_STOP:
@@ -120,9 +119,9 @@ class MockRdtSensor(MockBase):
             self._target = addr
             self._remaining = value
         elif command == RDT_CMD_BIAS:
-            if value == 0xFF:
+            if value == TARE:
                 self._chain.do_tare(1.0 / self.rate_hz)
-            elif value == 0x00:
+            elif value == UNTARE:
                 self._chain.clear_tare()
             else:
                 self.malformed += 1
@@ -133,7 +132,7 @@ class MockRdtSensor(MockBase):
                 return
             self._chain.filter_code = value
         elif command == RDT_CMD_SET_SPEED:
-            if not 1 <= value <= 255:
+            if not 1 <= value <= MAX_SPEED:
                 self.malformed += 1
                 return
             self.rate_hz = speed_to_rate(value)
@@ -150,9 +149,7 @@ class MockRdtSensor(MockBase):
         y, bits = self._chain.output(1.0 / self.rate_hz, self.overload)
         self.samples_generated += 1
         self.sequence = (self.sequence + 1) & 0xFFFFFFFF
-        values = [int(round(v * RDT_FORCE_SCALE)) for v in y[:3]] + [
-            int(round(v * RDT_TORQUE_SCALE)) for v in y[3:]
-        ]
+        values = wrench_to_rdt_values(y)
         if self._chain.dropped():
             self.samples_dropped += 1
         elif not self.stall:

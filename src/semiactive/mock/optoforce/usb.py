@@ -14,12 +14,15 @@ from semiactive.worlds.optoforce.codec import (
     CONFIG_HEADER,
     CONFIG_LEN,
     SERIAL_QUERY,
-    checksum16,
+    TARE,
+    UNTARE,
+    decode_config_command,
     encode_config_reply,
     encode_serial_reply,
     encode_usb_frame,
     speed_to_rate,
     validate_sensitivities,
+    wrench_to_counts,
 )
 
 #: default mock sensitivities [counts/N x3, counts/N m x3]; 200 N -> 20000 counts
@@ -127,13 +130,14 @@ class MockUsbDaq(MockBase):
                 continue
             if len(buf) < CONFIG_LEN:
                 return
-            cmd = bytes(buf[:CONFIG_LEN])
-            if int.from_bytes(cmd[7:9], "big") != checksum16(cmd[:7]):
+            try:
+                cfg = decode_config_command(bytes(buf[:CONFIG_LEN]))
+            except ValueError:  # bad checksum (the header matched)
                 self.malformed += 1
                 del buf[:1]
                 continue
             del buf[:CONFIG_LEN]
-            self._apply_config(cmd[4], cmd[5], cmd[6])
+            self._apply_config(cfg.speed, cfg.filter_code, cfg.zero)
 
     def _apply_config(self, speed: int, filt: int, zero: int) -> None:
         result = 0
@@ -143,9 +147,9 @@ class MockUsbDaq(MockBase):
             result = 1
         self.rate_hz = speed_to_rate(speed)
         self._pacer.set_rate(self.rate_hz)
-        if zero == 0xFF:
+        if zero == TARE:
             self._chain.do_tare(1.0 / self.rate_hz if self.rate_hz > 0 else 0.01)
-        elif zero == 0:
+        elif zero == UNTARE:
             self._chain.clear_tare()
         self.configs.append((speed, filt, zero))
         self._out += encode_config_reply(result)
@@ -155,7 +159,7 @@ class MockUsbDaq(MockBase):
 
     def _frame(self) -> bytes:
         y, bits = self._chain.output(1.0 / self.rate_hz, self.overload)
-        counts = [round(v * k) for v, k in zip(y, self.sensitivities, strict=True)]
+        counts = wrench_to_counts(y, self.sensitivities)
         frame = encode_usb_frame(self.counter, bits, counts)
         self.counter = (self.counter + self._step()) & 0xFFFF
         self.samples_generated += 1
