@@ -53,3 +53,63 @@ def test_the_plan_returns_to_the_start_and_stays_slow():
     assert abs(sum(v for v, _ in plan)) < 1e-12  # +v and -v pair up
     assert max(abs(v) for v, _ in plan) <= 0.2 * cfg.safety.max_speed + 1e-12
     assert abs(travel) < 2e-3  # the jitter leaves at most a millimetre or two
+
+
+class _FakeRobot:
+    """A URBackend stand-in for the connect/preflight refusals (no sockets)."""
+
+    def __init__(self, version="URSoftware 3.15.7.106331 (Jan 01 2023)", refuse=None):
+        self.host = "fake"
+        self.controller_version = None
+        self._version, self._refuse = version, refuse
+        self.calls: list[str] = []
+
+    def connect(self):
+        self.calls.append("connect")
+        self.controller_version = self._version
+
+    def preflight(self):
+        from semiactive.worlds.ur import RobotError
+
+        self.calls.append("preflight")
+        if self._refuse:
+            raise RobotError(self._refuse)
+
+    def close(self):
+        self.calls.append("close")
+
+
+def test_connect_checked_refuses_in_one_line_and_opens_no_sensor(monkeypatch):
+    from semiactive.worlds import ur_trial
+
+    opened = []
+    monkeypatch.setattr(ur_trial, "open_sensor", lambda cfg, host: opened.append(host) or "drv")
+    cfg = load("config/balloon.yaml")
+    robot = _FakeRobot(refuse="robot fake: refusing to move: robot is in protective stop")
+    with pytest.raises(ValueError, match="^robot fake: refusing to move: robot is in protective"):
+        ur_trial.connect_checked(cfg, robot, "fake")
+    with pytest.raises(ValueError, match="robot.profile"):
+        ur_trial.connect_checked(cfg, _FakeRobot(version="URSoftware 5.15.0.1"), "fake")
+    assert not opened
+    assert ur_trial.connect_checked(cfg, _FakeRobot(), "host") == "drv" and opened == ["host"]
+    sim = load("config/balloon.yaml", ["sensor.kind=sim"])
+    assert ur_trial.connect_checked(sim, _FakeRobot(), "host", need_sensor=False) is None
+    assert opened == ["host"]  # the calibration runs without a sensor when none is configured
+
+
+def test_calibrate_robot_refuses_a_robot_that_fails_preflight(monkeypatch, tmp_path):
+    from semiactive.worlds import ur_trial
+
+    robots = []
+
+    def backend(host, rate_hz, robot_cfg):
+        robots.append(_FakeRobot(refuse=f"robot {host}: refusing to move: emergency stop"))
+        return robots[-1]
+
+    monkeypatch.setattr(ur_trial, "URBackend", backend)
+    cfg = load("config/balloon.yaml", ["sensor.kind=sim"])
+    out = tmp_path / "overlay.yaml"
+    code, result = ur_trial.calibrate_robot(cfg, "fake", out, echo=False)
+    assert code == ur_trial.EXIT_REFUSED
+    assert result == {"mode": "calibrate", "error": "robot fake: refusing to move: emergency stop"}
+    assert robots[0].calls == ["connect", "preflight", "close"] and not out.exists()

@@ -205,6 +205,31 @@ def check_profile(cfg: Config, controller_version: str | None) -> None:
                          f"reports {ver} ({actual}); set robot.profile={actual}")
 
 
+def connect_checked(cfg: Config, robot: URBackend, host: str, need_sensor: bool = True):
+    """Connect ``robot`` and refuse what it cannot be used for, then open the force sensor:
+    connect, the robot's preflight (mode, safety status, program state), ``robot.profile``
+    against the controller's generation (``check_profile``), then ``open_sensor`` when
+    ``need_sensor`` or a real sensor (udp/usb) is configured. Returns the opened sensor
+    driver, or None when none is needed and none is configured.
+
+    Raises ValueError with one line for the operator on any refusal (a ``RobotError`` is
+    passed on as its message); nothing has moved. The caller closes ``robot`` (and the
+    sensor, once returned) in its ``finally``, also after a refusal."""
+    try:
+        robot.connect()
+        robot.preflight()
+    except RobotError as e:
+        raise ValueError(str(e)) from None
+    check_profile(cfg, robot.controller_version)
+    if need_sensor or cfg.sensor.kind in ("udp", "usb"):
+        return open_sensor(cfg, host)
+    return None
+
+
+def _confirmed(cfg: Config, host: str) -> bool:
+    """The operator's y/yes on stdin to the motion along ``robot.axis`` (anything else, EOF
+    or a closed stdin: False)."""
+    return _ask(f"move robot {host} along {list(cfg.robot.axis)}? [y/N] ")
 
 
 def force_delay(cfg: Config) -> float:
@@ -255,20 +280,14 @@ def run_trial(cfg: Config, host: str, out_dir: str | Path | None = None, confirm
     with native, _Signals(cfg.trial.retract) as sigs:
         try:
             try:
-                robot.connect()
-                robot.preflight()
-                check_profile(cfg, robot.controller_version)
-            except (RobotError, ValueError) as e:
-                return refuse(str(e))
-            try:
-                sensor = open_sensor(cfg, host)
+                sensor = connect_checked(cfg, robot, host)
             except ValueError as e:
                 return refuse(str(e))
             if loud:
                 print(plan_text(cfg, host, out, robot.controller_version, notes),
                       file=sys.stderr)
             if confirm:
-                if not _ask(f"move robot {host} along {list(cfg.robot.axis)}? [y/N] "):
+                if not _confirmed(cfg, host):
                     return refuse("not confirmed; nothing moved")
                 try:  # the robot may have changed while the operator read the plan
                     robot.preflight()
@@ -366,16 +385,9 @@ def calibrate_robot(cfg: Config, host: str, out: Path, confirm: bool = False,
     with _Signals(False) as sigs:
         try:
             try:
-                robot.connect()
-                robot.preflight()
-                check_profile(cfg, robot.controller_version)
-            except (RobotError, ValueError) as e:
+                sensor = connect_checked(cfg, robot, host, need_sensor=False)
+            except ValueError as e:
                 return refuse(str(e))
-            if cfg.sensor.kind in ("udp", "usb"):
-                try:
-                    sensor = open_sensor(cfg, host)
-                except ValueError as e:
-                    return refuse(str(e))
             if loud:
                 vmax = max(abs(v) for v, _ in plan)
                 print(f"plan: delay calibration on robot {host} "
@@ -384,7 +396,7 @@ def calibrate_robot(cfg: Config, host: str, out: Path, confirm: bool = False,
                       f"{list(cfg.robot.axis)} (free space, net travel zero, a few mm), "
                       f"{sum(d for _, d in plan):.1f} s; overlay -> {out}", file=sys.stderr)
             if confirm:
-                if not _ask(f"move robot {host} along {list(cfg.robot.axis)}? [y/N] "):
+                if not _confirmed(cfg, host):
                     return refuse("not confirmed; nothing moved")
             sigs.deferred = True
             rec = run_calibration(cfg, robot, MonotonicClock(), sensor,
