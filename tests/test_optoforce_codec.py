@@ -31,6 +31,7 @@ from semiactive.worlds.optoforce.codec import (
     encode_serial_query,
     encode_serial_reply,
     encode_usb_frame,
+    inner_header_offset,
     overload_axes,
     rate_to_speed,
     speed_to_rate,
@@ -261,11 +262,57 @@ def test_resync_within_one_frame(garbage, counts_list, start, chunk):
     out = []
     for i in range(0, len(data), chunk):
         out += p.feed(data[i : i + chunk])
+    out += p.flush()  # the stream ended (a last frame ending in AA 07 08 waits for a byte)
     expected = [(start + i) & 0xFFFF for i in range(len(good))]
     got = [f.counter for f in out]
     # at most the first good frame may be swallowed by a fake header in the garbage
     assert got[-(len(good) - 1) :] == expected[1:]
     assert [f.counts for f in out[-(len(good) - 1) :]] == counts_list[1:]
+
+
+def test_inner_header_offsets():
+    f = encode_usb_frame(7, 0, (1, 2, 3, 4, 5, 6))
+    assert inner_header_offset(f) is None
+    for q in range(4, 19):  # the whole header inside the window
+        w = bytearray(f)
+        w[q : q + 4] = DATA_HEADER
+        assert inner_header_offset(w) == q
+    w = bytearray(f)
+    w[19:22] = DATA_HEADER[:3]
+    assert inner_header_offset(w) == 19
+    w[19:22] = b"\xaa\x07\x09"
+    assert inner_header_offset(w) is None
+    w = bytearray(f)
+    w[20:22] = DATA_HEADER[:2]  # a cut by 2: only the checksum field is borrowed
+    assert inner_header_offset(w) is None
+
+
+def test_a_genuine_frame_holding_the_header_is_dropped_and_counted():
+    """The defence's cost: counts 0xAA07, 0x0810 put AA 07 08 10 inside a genuine frame; it is
+    dropped (a counter gap) and the stream goes on."""
+    odd = encode_usb_frame(1, 0, (-22009, 2064, 0, 0, 0, 0))
+    p = UsbFrameParser(SENS, counter_step=1)
+    out = p.feed(encode_usb_frame(0, 0, (0,) * 6) + odd + encode_usb_frame(2, 0, (0,) * 6))
+    assert [f.counter for f in out] == [0, 2]
+    assert p.truncated == 1 and p.counter_gaps == 1 and p.lost == 1
+
+
+def test_a_frame_ending_in_aa_07_08_waits_for_the_next_byte():
+    """Counts whose bytes sum to 0x0708 with Tz's low byte 0xAA end the frame in AA 07 08: the
+    byte after it tells a frame cut by 3 bytes (the next header's 0x10) from a frame (the next
+    one's AA); ``flush`` releases it when the stream pauses."""
+    odd = encode_usb_frame(0, 0, (-1, -1, -102, 0, 0, 170))
+    assert odd[19:] == b"\xaa\x07\x08"
+    nxt = encode_usb_frame(1, 0, (0,) * 6)
+    p = UsbFrameParser(SENS, counter_step=1)
+    assert p.feed(odd) == []  # held
+    assert [f.counter for f in p.feed(nxt)] == [0, 1]
+    p = UsbFrameParser(SENS, counter_step=1)
+    assert p.feed(odd) == [] and [f.counter for f in p.flush()] == [0]
+    assert p.flush() == [] and p.truncated == 0
+    p = UsbFrameParser(SENS, counter_step=1)
+    assert p.feed(odd + b"\x10") == []  # AA 07 08 10: the next header began at offset 19
+    assert p.truncated == 1 and len(p._buf) == 4
 
 
 # ----------------------------------------------------------------- RDT

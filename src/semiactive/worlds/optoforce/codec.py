@@ -74,6 +74,7 @@ from semiactive.worlds.optoforce.usb_codec import (
     encode_serial_query,
     encode_serial_reply,
     encode_usb_frame,
+    inner_header_offset,
     wrench_to_counts,
 )
 
@@ -122,6 +123,7 @@ __all__ = [
     "encode_serial_query",
     "encode_serial_reply",
     "encode_usb_frame",
+    "inner_header_offset",
     "overload_axes",
     "overload_bit",
     "rate_to_speed",

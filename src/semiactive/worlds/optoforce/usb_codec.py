@@ -147,6 +147,31 @@ def decode_usb_frame(data: bytes, sensitivities: Sequence[float]) -> UsbFrame:
     return _decode_frame_unchecked(data, 0, sens, verify=True)
 
 
+#: first offset inside a frame window at which ``UsbFrameParser`` looks for the next frame's
+#: header (a truncation that kept the header leaves at least 4 bytes)
+_INNER_FIRST = len(DATA_HEADER)
+#: last such offset: the header's first 3 bytes still fit in the window there; a cut by 1 or 2
+#: bytes puts the next header on the checksum field only (the data bytes 0-19 are intact)
+_INNER_LAST = FRAME_LEN - 3
+
+
+def inner_header_offset(window: bytes | bytearray | memoryview) -> int | None:
+    """Where a data-frame header starts inside a 22-byte window, if anywhere it matters.
+
+    The offset q in ``_INNER_FIRST``..``_INNER_LAST`` (4..19) of the first place where the
+    window holds ``DATA_HEADER``, or for q = 19 its first three bytes, AA 07 08 (its fourth
+    is the byte after the window, which ``UsbFrameParser`` checks); None if there is none.
+    That is where a frame cut to q bytes (its header intact) puts the next frame's header.
+    """
+    w = bytes(window[:FRAME_LEN])
+    q = w.find(DATA_HEADER, _INNER_FIRST)
+    if 0 <= q <= _INNER_LAST:
+        return q
+    if w[_INNER_LAST:FRAME_LEN] == DATA_HEADER[: FRAME_LEN - _INNER_LAST]:
+        return _INNER_LAST
+    return None
+
+
 def _decode_frame_unchecked(
     buf: bytes | bytearray, pos: int, sens: tuple[float, ...], verify: bool
 ) -> UsbFrame:
@@ -167,6 +192,29 @@ class UsbFrameParser:
     consumed (``last_config_result``, ``serial_number``); anything else is skipped byte
     by byte until the next header (resynchronisation), so a corrupted or fake header
     costs at most the frame it overlaps.
+
+    Truncated frames: the checksum is a 16-bit sum, so a frame that lost its last t bytes on
+    the line (header and counter intact) and is completed by the next t bytes of the stream
+    passes it by chance (about 1 in 65536, found by the fuzz test); its counter is intact and
+    in sequence, so counter continuity cannot tell either, and holding every frame until the
+    next one arrived would add a sample period of latency. Defence (cheap, no added latency
+    but in a rare case below): a checksum-valid window whose bytes 4-21 hold the data header
+    AA 07 08 10 at offset 4-18, or AA 07 08 at offset 19 with 10 as the byte after the window
+    (``inner_header_offset``), is rejected (``truncated``) and parsing resumes at that header.
+    A cut by t bytes puts the next frame's header at offset 22 - t, so every cut by t >= 3
+    that the next frame's header follows is rejected, whatever that frame holds. A cut by 1
+    or 2 bytes puts it on the checksum field only: the data bytes 0-19 are the frame's own,
+    so a window that passes is the right sample (the next frame's header is consumed and
+    that frame lost). Not caught: a cut completed by bytes that do not start with a data
+    header (line noise, a header itself damaged), which passes by checksum chance alone.
+    Costs: a window ending in AA 07 08 (a count's low byte 0xAA and a checksum of 0x0708) is
+    held until the next byte arrives (normally the next frame's AA, one sample period later;
+    ``flush`` releases it when the stream pauses); the driver stamps it with the read that
+    released it. A genuine frame whose own bytes hold AA 07 08 10 at offset 4-18 is dropped
+    (counted in ``truncated``, seen as a counter gap): at an even offset that takes a
+    non-zero status or the counts 0xAA07 = -22009 then 0x0810 = 2064, at an odd one a count
+    of exactly 0x0708 = 1800 between a byte 0xAA and a byte 0x10 (the neighbouring counts'
+    or the checksum's): an isolated coincidence, not a steady state.
 
     Counter tracking: the counter step between consecutive frames is ``counter_step``
     if given, otherwise learnt as the smallest forward difference seen (the counter may
@@ -198,6 +246,7 @@ class UsbFrameParser:
         self.resyncs = 0
         self.config_replies = 0
         self.serial_replies = 0
+        self.truncated = 0  # checksum-valid windows with a data header inside (class docstring)
 
     @property
     def sensitivities(self) -> tuple[float, ...]:
@@ -225,6 +274,7 @@ class UsbFrameParser:
             "resyncs": self.resyncs,
             "config_replies": self.config_replies,
             "serial_replies": self.serial_replies,
+            "truncated": self.truncated,
         }
 
     # ------------------------------------------------------------------ internals
@@ -257,8 +307,17 @@ class UsbFrameParser:
             self.lost += max(0, round(diff / step) - 1)
 
     def feed(self, data: bytes | bytearray | memoryview) -> list[UsbFrame]:
+        """Add a chunk of the stream; return the frames it completed (oldest first)."""
+        self._buf.extend(data)
+        return self._parse(final=False)
+
+    def flush(self) -> list[UsbFrame]:
+        """The stream paused (or ended): release a frame held for the byte after it (a frame
+        ending in AA 07 08, class docstring). Bytes of an incomplete message stay buffered."""
+        return self._parse(final=True)
+
+    def _parse(self, final: bool) -> list[UsbFrame]:
         buf = self._buf
-        buf.extend(data)
         out: list[UsbFrame] = []
         pos = 0
         n = len(buf)
@@ -281,6 +340,17 @@ class UsbFrameParser:
                     self.bad_checksum += 1
                     self._skip(1)
                     pos += 1
+                    continue
+                inner = inner_header_offset(buf[pos : pos + FRAME_LEN])
+                if inner == _INNER_LAST:  # AA 07 08 at the end: the byte after decides
+                    if n - pos == FRAME_LEN and not final:
+                        break  # held for one byte (a frame follows within a sample period)
+                    if n - pos == FRAME_LEN or buf[pos + FRAME_LEN] != DATA_HEADER[3]:
+                        inner = None  # no header follows: the frame's own bytes
+                if inner is not None:  # a truncated frame completed by the next one's header
+                    self.truncated += 1
+                    self._skip(inner)
+                    pos += inner
                     continue
                 frame = _decode_frame_unchecked(buf, pos, self._sens, verify=False)
                 pos += FRAME_LEN

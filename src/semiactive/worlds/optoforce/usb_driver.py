@@ -121,11 +121,11 @@ class UsbDaqDriver(ThreadedDriver):
                 self._errors += 1
                 stop.wait(0.05)
                 continue
-            if not data:
-                continue
             t_host = time.monotonic()  # no kernel stamp on a tty: the read time
             with self._lock:
-                frames = parser.feed(data)
+                # an idle read (read_timeout without a byte) releases a frame the parser
+                # holds for the byte after it (UsbFrameParser: truncated frames)
+                frames = parser.feed(data) if data else parser.flush()
             for frame in frames:
                 self._publish(frame.to_sample(t_host))
 
