@@ -9,7 +9,8 @@ x is the penetration [m] (commanded surface at x = 0), xdot [m/s], F the contact
 
 Sample validity (all estimators): a sample is rejected (not added to any sum, the
 estimate returned unchanged) unless x, xdot, F are finite with |x| <= MAX_ABS_X,
-|xdot| <= MAX_ABS_XDOT, |F| <= MAX_ABS_FORCE (``valid_sample``).
+|xdot| <= MAX_ABS_XDOT, |F| <= MAX_ABS_FORCE (``valid_sample``, applied once for all
+estimators by ``EstimatorBase.update``).
 
 Trust rule (``Estimate.trusted``; windowed L-BFGS, RLS, batch LS): latched True, until
 ``reset``, at the first sample where (a) at least ``trust_samples`` samples are in the cost,
@@ -31,9 +32,13 @@ __all__ = [
     "MAX_ABS_FORCE",
     "MAX_ABS_X",
     "MAX_ABS_XDOT",
+    "NOISE_FLOOR",
     "TRUSTED_HELP",
+    "TRUST_REL",
+    "TRUST_SAMPLES",
     "Estimate",
     "Estimator",
+    "EstimatorBase",
     "check_z0",
     "make_estimate",
     "ratio_ok",
@@ -48,13 +53,18 @@ MAX_ABS_FORCE = 1.0e5
 """Largest accepted |F| [N]."""
 
 Z95 = 1.96
-TRUSTED_HELP = (
-    "trusted: the trust rule latched (>= 5 samples and the 95 % half-width of k <= 5 % of "
-    "k); online, a windowed estimate reaches x_fd = F_d / k only once trusted, the paper "
-    "variant always")
-"""``Estimate.trusted`` in one line, for command help and reports."""
 """Two-sided 95 % normal quantile of the trust rule."""
-
+TRUST_SAMPLES = 5
+"""Default ``trust_samples`` of the trust rule (samples in the cost)."""
+TRUST_REL = 0.05
+"""Default ``trust_rel`` of the trust rule (95 % half-width of k relative to k)."""
+NOISE_FLOOR = 1e-3
+"""Default ``noise_floor`` of the trust rule [N] (floor of the residual standard deviation)."""
+TRUSTED_HELP = (
+    f"trusted: the trust rule latched (>= {TRUST_SAMPLES} samples and the 95 % half-width of "
+    f"k <= {TRUST_REL * 100:g} % of k); online, a windowed estimate reaches x_fd = F_d / k "
+    "only once trusted, the paper variant always")
+"""``Estimate.trusted`` in one line, for command help and reports (default trust rule)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,6 +107,33 @@ def valid_sample(x: float, xdot: float, force: float) -> bool:
         return abs(x) <= MAX_ABS_X and abs(xdot) <= MAX_ABS_XDOT and abs(force) <= MAX_ABS_FORCE
     except TypeError:
         return False
+
+
+class EstimatorBase:
+    """What every estimator shares: the current estimate and the sample-validity guard.
+
+    ``update`` rejects an invalid sample (``valid_sample``: the estimate is returned
+    unchanged, nothing is added) and otherwise hands the sample to ``_add``. A subclass
+    sets ``self._est`` in ``reset`` and implements ``_add``, which returns the new estimate
+    (and stores it in ``self._est``).
+    """
+
+    _est: Estimate
+
+    @property
+    def estimate(self) -> Estimate:
+        """The current estimate."""
+        return self._est
+
+    def update(self, x: float, xdot: float, force: float) -> Estimate:
+        """Add one contact sample (x [m], xdot [m/s], force [N]); return the new estimate."""
+        if not valid_sample(x, xdot, force):
+            return self._est
+        return self._add(x, xdot, force)
+
+    def _add(self, x: float, xdot: float, force: float) -> Estimate:
+        """Add one valid sample (x [m], xdot [m/s], force [N]); return the new estimate."""
+        raise NotImplementedError
 
 
 def make_estimate(z: Sequence[float], offset: bool, samples: int, trusted: bool) -> Estimate:

@@ -44,8 +44,12 @@ from semiactive.estimation.estimate import (
     MAX_ABS_FORCE,
     MAX_ABS_X,
     MAX_ABS_XDOT,
+    NOISE_FLOOR,
+    TRUST_REL,
+    TRUST_SAMPLES,
     Estimate,
     Estimator,
+    EstimatorBase,
     check_z0,
     make_estimate,
     ratio_ok,
@@ -88,7 +92,7 @@ __all__ = [
 ]
 
 
-class RlsEstimator:
+class RlsEstimator(EstimatorBase):
     """Recursive least squares with gated exponential forgetting (the classical anchor).
 
     Covariance-form RLS in the scaled parameters theta_j = z_j / p0_j (so P(0) = I):
@@ -115,9 +119,9 @@ class RlsEstimator:
         p0: Sequence[float] = (1e6, 1e4, 1e3),
         offset: bool = False,
         gate_xdot: float = 2e-3,
-        trust_samples: int = 5,
-        trust_rel: float = 0.05,
-        noise_floor: float = 1e-3,
+        trust_samples: int = TRUST_SAMPLES,
+        trust_rel: float = TRUST_REL,
+        noise_floor: float = NOISE_FLOOR,
     ) -> None:
         if not 0.0 < forgetting <= 1.0:
             raise ValueError("forgetting must be in (0, 1]")
@@ -148,13 +152,7 @@ class RlsEstimator:
         z = [self._th[i] * self._sc[i] for i in range(len(self._th))]
         return make_estimate(z, self.offset, self._samples, self._trusted)
 
-    @property
-    def estimate(self) -> Estimate:
-        return self._est
-
-    def update(self, x: float, xdot: float, force: float) -> Estimate:
-        if not valid_sample(x, xdot, force):
-            return self._est
+    def _add(self, x: float, xdot: float, force: float) -> Estimate:
         sc = self._sc
         phi = [x * sc[0], xdot * sc[1]]
         if self.offset:
@@ -194,7 +192,7 @@ class RlsEstimator:
         return self._est
 
 
-class BatchLeastSquares:
+class BatchLeastSquares(EstimatorBase):
     """Exact least squares on all valid samples since reset (benchmark reference).
 
     Solves the normal equations (sum phi phi^T) z = sum phi F from running sums by a
@@ -207,9 +205,9 @@ class BatchLeastSquares:
     def __init__(
         self,
         offset: bool = False,
-        trust_samples: int = 5,
-        trust_rel: float = 0.05,
-        noise_floor: float = 1e-3,
+        trust_samples: int = TRUST_SAMPLES,
+        trust_rel: float = TRUST_REL,
+        noise_floor: float = NOISE_FLOOR,
     ) -> None:
         self.offset = offset
         self.trust_samples, self.trust_rel = int(trust_samples), float(trust_rel)
@@ -224,13 +222,7 @@ class BatchLeastSquares:
         self._trusted = False
         self._est = make_estimate(self._z, self.offset, 0, False)
 
-    @property
-    def estimate(self) -> Estimate:
-        return self._est
-
-    def update(self, x: float, xdot: float, force: float) -> Estimate:
-        if not valid_sample(x, xdot, force):
-            return self._est
+    def _add(self, x: float, xdot: float, force: float) -> Estimate:
         s = self._sums
         s.add(float(x), float(xdot), float(force))
         sol = spd_solve(s.matrix(), s.vector())
@@ -244,7 +236,7 @@ class BatchLeastSquares:
         return self._est
 
 
-class FixedEstimator:
+class FixedEstimator(EstimatorBase):
     """A constant estimate (k [N/m], b [N s/m]), always trusted; counts valid samples."""
 
     def __init__(self, k: float, b: float = 0.0) -> None:
@@ -254,12 +246,7 @@ class FixedEstimator:
     def reset(self) -> None:
         self._est = Estimate(self.k, self.b, 0.0, 0, True)
 
-    @property
-    def estimate(self) -> Estimate:
-        return self._est
-
-    def update(self, x: float, xdot: float, force: float) -> Estimate:
-        if valid_sample(x, xdot, force):
-            self._est = Estimate(self.k, self.b, 0.0, self._est.samples + 1, True)
+    def _add(self, x: float, xdot: float, force: float) -> Estimate:
+        self._est = Estimate(self.k, self.b, 0.0, self._est.samples + 1, True)
         return self._est
 

@@ -14,11 +14,14 @@ import math
 from collections.abc import Sequence
 
 from semiactive.estimation.estimate import (
+    NOISE_FLOOR,
+    TRUST_REL,
+    TRUST_SAMPLES,
     Estimate,
+    EstimatorBase,
     check_z0,
     make_estimate,
     ratio_ok,
-    valid_sample,
 )
 from semiactive.estimation.lsq import MIN_INFO, RunningSums, conditional_info, spd_solve
 from semiactive.estimation.optimiser import dot, lbfgs_minimize
@@ -26,7 +29,7 @@ from semiactive.estimation.optimiser import dot, lbfgs_minimize
 __all__ = ["LbfgsEstimator"]
 
 
-class LbfgsEstimator:
+class LbfgsEstimator(EstimatorBase):
     """The paper's Algorithm 1 on a windowed least-squares cost, warm-started every sample.
 
     Each ``update`` adds the sample to running sums and runs L-BFGS (``lbfgs_minimize``)
@@ -100,9 +103,9 @@ class LbfgsEstimator:
         gate_x: float = 5e-5,
         gate_fraction: float = 0.5,
         step0: float = 1.0,
-        trust_samples: int = 5,
-        trust_rel: float = 0.05,
-        noise_floor: float = 1e-3,
+        trust_samples: int = TRUST_SAMPLES,
+        trust_rel: float = TRUST_REL,
+        noise_floor: float = NOISE_FLOOR,
         keep_memory: bool = True,
     ) -> None:
         if not 0.0 < delta1 <= delta2 < 1.0:
@@ -136,10 +139,6 @@ class LbfgsEstimator:
         self.iterations = 0  # L-BFGS iterations in the last update (diagnostic)
         self.b_free = False  # b estimated in the last update (diagnostic)
         self._est = make_estimate(self._z, self.offset, 0, False)
-
-    @property
-    def estimate(self) -> Estimate:
-        return self._est
 
     def _push(self, x: float, v: float, f: float) -> None:
         sums = self._sums
@@ -191,9 +190,7 @@ class LbfgsEstimator:
             free.append(2)
         return free
 
-    def update(self, x: float, xdot: float, force: float) -> Estimate:
-        if not valid_sample(x, xdot, force):
-            return self._est
+    def _add(self, x: float, xdot: float, force: float) -> Estimate:
         self._samples += 1
         self._push(float(x), float(xdot), float(force))
         free = self._free()
