@@ -268,3 +268,18 @@ def test_a_slide_over_the_wire_holds_the_normal_force(name, tmp_path):
     sl = slide_rows(cols)
     cmd = np.stack([cols[f"cmd_speed_{i}"] for i in range(3)], axis=1)[sl]
     assert np.median(np.linalg.norm(cmd[:, :2], axis=1)) > 0.5 * cfg.slide.speed
+
+
+def test_the_supervisor_clamps_the_tangential_speed_and_stops_when_it_keeps_clamping():
+    from semiactive.core.supervisor import Limits, Supervisor
+
+    cfg = load("config/plate_slide.yaml")
+    sup = Supervisor(Limits.from_config(cfg))
+    lim = cfg.safety.max_speed
+    w, why = sup.clamp_tangential((3.0 * lim, 4.0 * lim, 0.0))
+    assert why is None and math.hypot(*w) == pytest.approx(lim)
+    assert w[0] / w[1] == pytest.approx(0.75)  # direction kept
+    for _ in range(cfg.safety.speed_clamp_cycles - 2):
+        assert sup.clamp_tangential((2.0 * lim, 0.0, 0.0))[1] is None
+    assert sup.clamp_tangential((2.0 * lim, 0.0, 0.0))[1] == "speed_limit"
+    assert sup.clamp_tangential((math.nan, 0.0, 0.0)) == ((0.0, 0.0, 0.0), "internal_error")

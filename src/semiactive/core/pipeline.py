@@ -312,6 +312,7 @@ class ContactPipeline:
         self.slide: SlideMotion | None = None
         self.normal_estimator: NormalEstimator | None = None
         self._slide_step: SlideStep | None = None
+        self._tangential = (0.0, 0.0, 0.0)  # the clamped tangential speed sent [m/s]
         sl = cfg.slide
         if sl.path != "none":
             self.slide = SlideMotion(path_from_config(sl), self.axis, sl.x_axis, self.gains,
@@ -458,10 +459,13 @@ class ContactPipeline:
         if self.phase == PHASE_SLIDE:
             self._slide_step = step = self.slide.step(m.position, m.velocity, self.normal,
                                                       in_contact)
-            if step.path_err > self.cfg.slide.max_path_error:
-                self.stop(safety.WORKSPACE)
-                return self._result(0.0, safety.WORKSPACE, in_contact, x, x_d, f_c, out.bv,
-                                    est)
+            w, why = self.supervisor.clamp_tangential(step.w)
+            if why is None and step.path_err > self.cfg.slide.max_path_error:
+                why = safety.WORKSPACE
+            if why is not None:
+                self.stop(why)
+                return self._result(0.0, why, in_contact, x, x_d, f_c, out.bv, est)
+            self._tangential = w
         return self._result(self.v_cmd, None, in_contact, x, x_d, f_c, out.bv, est)
 
     def _retract(self, m: Measurement, in_contact: bool, x: float, est: Estimate
@@ -488,8 +492,6 @@ class ContactPipeline:
         if st is None:
             return CycleResult(v, self.phase, reason, in_contact, x, x_d, f_c, bv, self.x_fd,
                                est, normal=(float(n[0]), float(n[1]), float(n[2])))
-        w = st.w * min(1.0, self.cfg.safety.max_speed / max(float(np.linalg.norm(st.w)),
-                                                             1e-12))
         return CycleResult(v, self.phase, reason, in_contact, x, x_d, f_c, bv, self.x_fd, est,
-                           (float(w[0]), float(w[1]), float(w[2])),
-                           (float(n[0]), float(n[1]), float(n[2])), st.path_s, st.path_err)
+                           self._tangential, (float(n[0]), float(n[1]), float(n[2])),
+                           st.path_s, st.path_err)

@@ -106,6 +106,7 @@ class Supervisor:
     def reset(self) -> None:
         self._invalid_run = 0
         self._clamp_run = 0
+        self._tangential_run = 0
         self._overrun_run = 0
         self._last_t: float | None = None
         self._last_force_t: float | None = None
@@ -167,6 +168,24 @@ class Supervisor:
         else:
             self._clamp_run = 0
         return v, None
+
+    def clamp_tangential(self, w) -> tuple[tuple[float, float, float], str | None]:
+        """Clamp a slide's tangential TCP speed (3,) [m/s] to ``max_speed`` in norm (direction
+        kept); ``speed_clamp_cycles`` clamped cycles in a row stop the trial (speed_limit), a
+        non-finite one at once (internal_error)."""
+        x, y, z = (float(c) for c in w)
+        norm = math.sqrt(x * x + y * y + z * z)
+        if not math.isfinite(norm):
+            return (0.0, 0.0, 0.0), INTERNAL_ERROR
+        lim = self.limits.max_speed
+        if norm > lim:
+            self._tangential_run += 1
+            x, y, z = (c * lim / norm for c in (x, y, z))
+            if self._tangential_run >= self.limits.speed_clamp_cycles:
+                return (x, y, z), SPEED_LIMIT
+        else:
+            self._tangential_run = 0
+        return (x, y, z), None
 
     def cycle_timing(self, late: bool) -> str | None:
         """Report whether this cycle overran its period; several in a row stop the trial."""
