@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import subprocess
 import sys
 import textwrap
 import time
 from pathlib import Path
+
+from provenance import git_state  # tools/provenance.py
 
 from semiactive.config import load
 from semiactive.reporting.plots import plot_trial
@@ -245,14 +246,7 @@ def main() -> None:
 
 def provenance(date: str) -> str:
     """'DATE, commit C' (with a note if src/, config/ or tools/ differ from it)."""
-    def git(*args: str) -> str:
-        try:
-            return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True,
-                                  check=True).stdout.strip()
-        except (OSError, subprocess.CalledProcessError):
-            return ""
-    commit = git("rev-parse", "--short", "HEAD") or "unknown"
-    dirty = git("status", "--porcelain", "--", "src", "config", "tools")
+    commit, dirty = git_state(ROOT)
     return f"{date}, commit {commit}" + (" with uncommitted changes" if dirty else "")
 
 
