@@ -184,6 +184,9 @@ def test_without_sliding_the_estimate_follows_the_force_direction():
     (["simulation.plant=paper"], "slide.path"),
     (["slide.length=1.0"], "slide.path"),
     (["environment.normal=[1, 0, -0.1]"], "environment.normal"),
+    (["environment.shape=cylinder", "environment.cylinder_axis=[0, 0, 1]"],
+     "environment.cylinder_axis"),
+    (["slide.x_axis=[0, 0, 0]"], "slide.x_axis"),
 ])
 def test_a_slide_the_robot_cannot_follow_is_refused_naming_the_key(sets, key):
     with pytest.raises(ConfigError) as e:

@@ -144,6 +144,11 @@ def _check_slide(cfg: Any) -> None:
         if cos < math.cos(math.radians(60.0)):
             raise ValueError(f"environment.normal: more than 60 deg from robot.axis "
                              f"(cos = {cos:.3f}); the approach would graze the plane")
+    if env.shape == "cylinder":
+        dot = sum(a * b for a, b in zip(axis, env.cylinder_axis))
+        if abs(dot) > math.cos(math.radians(5.0)):
+            raise ValueError("environment.cylinder_axis: within 5 deg of robot.axis; the "
+                             "approach would meet the cylinder end-on")
     if sl.path == "none":
         return
     if cfg.simulation.plant == "paper":

@@ -330,7 +330,7 @@ class SlideConfig(_Section):
     waypoints: Annotated[tuple[Annotated[Numbers, BeforeValidator(_sequence)], ...],
                          BeforeValidator(_sequence), AfterValidator(_waypoints)] = _f(
         (), "waypoints: [x, y] offsets from the contact point, task frame [m]")
-    x_axis: Annotated[Numbers, _length(3)] = _f(
+    x_axis: Annotated[Numbers, _length(3), AfterValidator(_unit_vector)] = _f(
         (1.0, 0.0, 0.0), "task frame x, base frame (made perpendicular to robot.axis, the "
         "task frame z)")
     normal: Literal["fixed", "estimated"] = _f(
