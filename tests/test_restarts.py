@@ -178,6 +178,36 @@ def test_sigint_mid_trial_stops_and_leaves_the_robot_still(tmp_path):
     assert speed < 1e-6
 
 
+def test_restart_program_after_the_watchdog_ended_it_rearms_and_accepts_commands():
+    """The watchdog ends the control program (no command for one period); restart_program
+    re-uploads it, waits until it runs (ur_rtde refuses commands to a program it does not
+    see running: a setWatchdog sent at once after the upload failed) and re-arms the
+    watchdog; a program still running is replaced the same way."""
+    from semiactive.worlds.ur import URBackend
+
+    host = private_loopback()
+    cfg = config.load(BALLOON)
+    with MockProcess(cfg, host=host, sensor="none") as mock:
+        robot = URBackend(host, cfg.trial.rate_hz, cfg.robot)
+        try:
+            robot.connect()
+            assert robot.arm_watchdog()
+            for k in range(2):
+                t = time.monotonic()
+                assert mock.wait_event("watchdog", timeout=5.0, after=t) is not None
+                deadline = time.monotonic() + 2.0
+                while robot.read().program_running and time.monotonic() < deadline:
+                    time.sleep(0.01)
+                assert robot.restart_program(), k
+                assert robot.speed_l(0.0), k
+                assert mock.status()["watchdog_hz"] == cfg.robot.watchdog_hz
+            assert robot.restart_program()  # replaces a running program
+            assert robot.speed_l(0.0)
+            assert mock.status()["program_running"]
+        finally:
+            robot.close()
+
+
 class _LostControl:
     """An RTDEControlInterface whose controller vanished: what ur_rtde 1.6.5 does then."""
 

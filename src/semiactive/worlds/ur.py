@@ -42,6 +42,8 @@ VARIABLES = ["timestamp", "actual_TCP_pose", "actual_TCP_speed", "actual_TCP_for
              "safety_status_bits"]
 STREAM_HZ = {"cb3": 125.0, "e-series": 500.0}  # controller tick rate by generation [Hz]
 STALE_TIMESTAMP_S = 0.25  # RTDE timestamp frozen this long (host clock) -> disconnected
+RESTART_TIMEOUT = 2.0  # [s] a re-uploaded control script must be running within this
+RESTART_POLL = 0.004  # [s] between looks at the program state while it starts
 
 
 class RobotError(RuntimeError):
@@ -213,18 +215,27 @@ class URBackend:
         self.watchdog_armed = ok
         return ok
 
-    def restart_program(self) -> bool:
+    def restart_program(self, timeout: float = RESTART_TIMEOUT) -> bool:
         """Re-upload the control script after the program stopped (e.g. the watchdog expired
-        during a blocking ``speedStop``) and re-arm the watchdog. Never raises."""
+        during a blocking ``speedStop``) and re-arm the watchdog. Never raises.
+
+        ``reuploadScript`` returns once the script is sent; the controller starts it a tick
+        or more later (10-30 ms on the mock), and until both interfaces see it running
+        ur_rtde refuses every command: a ``setWatchdog`` sent at once failed (measured), so
+        wait up to ``timeout`` [s] for the program first."""
         c = self.rtde_c
         if c is None:
             return False
         try:
-            ok = bool(c.reuploadScript())
-            if ok and self.watchdog_armed:
-                ok = self.arm_watchdog()
+            if not c.reuploadScript():
+                return False
             self._script_stopped = False
-            return ok
+            deadline = time.monotonic() + timeout
+            while not (c.isProgramRunning() and self.read().program_running):
+                if time.monotonic() > deadline or not c.isConnected():
+                    return False
+                time.sleep(RESTART_POLL)
+            return self.arm_watchdog() if self.watchdog_armed else True
         except RuntimeError:
             return False
 
