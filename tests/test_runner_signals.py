@@ -105,7 +105,7 @@ def test_signal_mid_trial_stops_robot_and_writes_summary(tmp_path, sig, host):
     assert 5 in set(cols["phase"].astype(int).tolist())  # the stopped row is recorded
     # an operator interrupt in contact pulls the tool back out (even when the watchdog ended
     # the program during the blocking speedStop: the runner re-uploads it)
-    assert s["retracted"] is True
+    assert s["retracted"] is True, (s.get("retract_error"), s.get("error"), err[-2000:])
     assert 3 in set(cols["phase"].astype(int).tolist())
 
 

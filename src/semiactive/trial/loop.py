@@ -65,6 +65,7 @@ RETRACT_TIMEOUT = 15.0  # [s] a retract after a stop gives up after this long
 PROGRESS_INTERVAL = 0.1  # [s] between progress callbacks (a display draws at its own pace)
 FAILURE_WAIT = 0.03  # [s] how long a failed command waits for the safety bits
 ZERO_TIMEOUT_MIN = 3.0  # [s] phase 0 gives up (sensor_stale) after max(this, 3 x its length)
+RETRACT_RESTARTS = 3  # control-script restarts a retract may make (watchdog ended it)
 
 
 class RowSink:
@@ -408,12 +409,24 @@ def _retract(cfg, robot, sensor, clock, rec, meter, estimator, interrupts,
     """Back to the start pose after a stop that allows it; logged as phase 3 rows, force
     included. Stops on a force above ``safety.max_force``, ``safety.invalid_samples`` bad
     samples in a row, or a command above ``safety.max_speed``; a second interrupt ends it.
-    Returns None when back at the start, else why not."""
+    Returns None when back at the start, else why not.
+
+    The robot's watchdog ends the program whenever no command reaches it for one watchdog
+    period (50 ms at 20 Hz), and the robot stops with it. The blocking ``speedStop`` before
+    a retract and ur_rtde's command handshake after it (clear, wait for ready, the first
+    ``speedL``) leave such a gap on their own; a loaded host stretches it past the period
+    (measured beside two CPU hogs: 55 ms of silence, the watchdog fired after the program
+    check and the first ``speedL`` was refused). So a refused ``speedL`` with the robot
+    still reachable and not safety-stopped restarts the script (re-armed watchdog) and
+    carries on from rest, at most :data:`RETRACT_RESTARTS` times."""
     if not robot.reachable():
         return "robot not reachable"
-    if not robot.read().program_running and not robot.restart_program():
+    restarts = 0
+    if not robot.read().program_running:
         # the blocking speedStop can outlast the watchdog, which then ends the program
-        return "control script could not be restarted"
+        if not robot.restart_program():
+            return "control script could not be restarted"
+        restarts += 1
     tc = cfg.trial
     period = 1.0 / tc.rate_hz
     fd = cfg.controller.force_setpoint
@@ -446,12 +459,21 @@ def _retract(cfg, robot, sensor, clock, rec, meter, estimator, interrupts,
         if not math.isfinite(v) or abs(v) > cfg.safety.max_speed:
             robot.speed_stop()
             return "retract command out of limits"
-        if not robot.send(v, 0.0):
-            robot.speed_stop()
-            return "speedL refused during the retract"
+        refused = not robot.send(v, 0.0)
+        if refused:
+            v = 0.0  # nothing reached the arm: it is stopping or at rest
+            if restarts >= RETRACT_RESTARTS \
+                    or _failure_reason(robot, clock) == safety.PROTECTIVE_STOP \
+                    or not robot.reachable() or not robot.restart_program():
+                robot.speed_stop()
+            else:
+                restarts += 1
+                refused = False
         rec.write(trial_row(now - out.t0, st.pose, st.speed, wb, meter.axis, v, s, sdot, f,
                             PlaceholderResult(PHASE_RETRACT, estimator.estimate, v), fd, age,
                             0.0))
+        if refused:
+            return "speedL refused during the retract"
         deadline += period
         now = clock.now()
         if now > deadline + period:  # after a stall: re-anchor, do not burst to catch up
