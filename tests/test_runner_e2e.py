@@ -172,8 +172,24 @@ def test_the_combined_sensor_stall_and_rtde_drop_never_hangs(tmp_path, repeat):
     cfg = _cfg()
     host = private_loopback()
     with MockProcess(cfg, host=host, faults=["sensor-stall@1.5", "rtde-drop@1.5"],
-                     sensor="udp"):
+                     sensor="udp") as mock:
         code, err, elapsed = _trial(cfg, host, tmp_path, timeout=60.0)
+        fired = mock.events_named("fault")
+        moves = mock.events_named("speedL")
+    if code == -signal.SIGSEGV:
+        # the known ur_rtde crash in its reconnect path after the drop (test_fault_stops_trial;
+        # docs/safety.md, known gaps; seen 1 in 6 runs of this test beside two CPU hogs): the
+        # runner cannot guarantee against a crash inside the library. What must hold even
+        # then: no motion after the fault, the run ended by itself, and the runner's watchdog
+        # process wrote the summary.
+        assert fired, "fault never fired"
+        assert not [e for e in moves if e["t"] > fired[0]["t"] + 0.05]
+        assert elapsed < 30.0
+        deadline = time.monotonic() + 5.0
+        while not (tmp_path / "summary.json").exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert _summary(tmp_path)["stop_reason"] == "internal_error"
+        pytest.xfail("ur_rtde crashed (SIGSEGV) in its reconnect path after the RTDE drop")
     assert code in (1, -9), err
     s = _summary(tmp_path)
     assert s["stop_reason"] in ("robot_disconnected", "sensor_stale", "internal_error"), s
