@@ -76,7 +76,7 @@ def test_axis_projection_by_hand():
     surface pushes the tool up (+z base), which the sensor reads as -z; F = +10 N."""
     import numpy as np
 
-    from semiactive.trial.loop import axis_projection
+    from semiactive.trial.meter import axis_projection
 
     R = np.diag([1.0, -1.0, -1.0])
     p = axis_projection([0.0, 0.0, -1.0], R)

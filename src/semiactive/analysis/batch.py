@@ -7,7 +7,7 @@ It runs the functions the one trial loop (:mod:`semiactive.trial.loop`) runs ove
 
 * the loop's timeline: zeroing (phase 0) until ``sensor.bias_samples`` distinct samples, the
   bias subtracted from the sensor-frame wrench and projected with
-  :func:`~semiactive.trial.loop.axis_projection`, deadlines ``+= T``, robot states dated by
+  :func:`~semiactive.trial.meter.axis_projection`, deadlines ``+= T``, robot states dated by
   their controller timestamp through :class:`~semiactive.core.timing.RemoteClock`, the time
   bound :func:`~semiactive.trial.loop.trial_time_bound`;
 * plant: :class:`~semiactive.models.robot.SpeedLRobot` in a
@@ -79,7 +79,8 @@ from semiactive.estimation.estimators import Estimate, safe_x_fd
 from semiactive.models.environment import make_contact_model
 from semiactive.models.robot import SpeedLRobot, WorkCell, start_pose_above
 from semiactive.models.sensor import SensorErrors, SimForceSensor
-from semiactive.trial.loop import axis_projection, trial_time_bound
+from semiactive.trial.loop import trial_time_bound
+from semiactive.trial.meter import axis_projection
 from semiactive.trial.metrics import BAND
 from semiactive.worlds.sim import CONTROLLER_UPTIME, START_POSITION, sim_force_delay
 

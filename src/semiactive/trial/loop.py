@@ -42,8 +42,6 @@ from array import array
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from semiactive.core import supervisor as safety
 from semiactive.core.pipeline import (
     PHASE_DONE,
@@ -59,14 +57,15 @@ from semiactive.core.sensor_check import limits_from_config as check_limits
 from semiactive.core.supervisor import Measurement
 from semiactive.core.tare import phase0
 from semiactive.core.timing import RemoteClock
+from semiactive.trial.meter import ZERO_TWIST, Meter
 from semiactive.trial.ports import Clock, RobotPort, SensorPort
 from semiactive.trial.rows import PlaceholderResult, trial_row
 
-ZERO_TWIST = [0.0] * 6
 RETRACT_TIMEOUT = 15.0  # [s] a retract after a stop gives up after this long
 PROGRESS_INTERVAL = 0.1  # [s] between progress callbacks (a display draws at its own pace)
 FAILURE_WAIT = 0.03  # [s] how long a failed command waits for the safety bits
 ZERO_TIMEOUT_MIN = 3.0  # [s] phase 0 gives up (sensor_stale) after max(this, 3 x its length)
+RETRACT_RESTARTS = 3  # control-script restarts a retract may make (watchdog ended it)
 
 
 class RowSink:
@@ -116,93 +115,12 @@ class LoopOutcome:
     first_motion_t: float | None = None
 
 
-def axis_projection(axis, rotation) -> np.ndarray:
-    """Row vector ``p`` with ``F = p . f_sensor``: the contact force [N] along ``axis`` (base
-    frame, the direction the tool pushes) from a sensor-frame force ``f_sensor`` [N], with
-    ``rotation`` the sensor-to-base rotation. The surface pushes the tool back (``-F axis``
-    in the base frame), so ``F = -axis . (R f_sensor)``."""
-    return -(np.asarray(axis, dtype=float) @ np.asarray(rotation, dtype=float))
-
-
 def trial_time_bound(cfg) -> float:
     """Upper bound on a trial's length [s] after zeroing: approach timeout + hold + retract +
     margin. The loop stops (``internal_error``) if a trial outlasts it."""
     tc = cfg.trial
     retract = (cfg.safety.max_travel / tc.retract_speed + 2.0) if tc.retract else 0.0
     return tc.max_approach_time + tc.duration + retract + 2.0
-
-
-class _Meter:
-    """Per-cycle measurement in plain floats (this runs every period)."""
-
-    def __init__(self, cfg, start_pose, force_delay: float, t0: float) -> None:
-        axis = [float(a) for a in cfg.robot.axis]
-        rot = np.asarray(cfg.sensor.rotation, dtype=float)
-        self.axis = axis
-        self.p = axis_projection(axis, rot).tolist()
-        self.rot = rot.tolist()
-        self.start = [float(v) for v in start_pose[:3]]
-        self.bias = [0.0] * 6
-        self.delay = force_delay
-        self.t0 = t0
-        # a slide trial measures along the estimated normal (follow_normal): travel then
-        # accumulates n . dp from the start pose, force is -n . f
-        self.normal = list(axis)
-        self.follow_normal = False
-        self._s = 0.0
-        self._p = list(self.start)
-
-    def travel(self, st) -> tuple[float, float]:
-        """(travel [m], its rate [m/s]) toward the surface: along the axis from the start
-        pose, or (a slide) the sum of ``n . dp`` over the cycles, along the normal each had."""
-        q, v = st.pose, st.speed
-        if self.follow_normal:
-            n, p = self.normal, self._p
-            self._s += n[0] * (q[0] - p[0]) + n[1] * (q[1] - p[1]) + n[2] * (q[2] - p[2])
-            self._p = [float(q[0]), float(q[1]), float(q[2])]
-            return self._s, n[0] * v[0] + n[1] * v[1] + n[2] * v[2]
-        a, s0 = self.axis, self.start
-        s = (q[0] - s0[0]) * a[0] + (q[1] - s0[1]) * a[1] + (q[2] - s0[2]) * a[2]
-        return s, v[0] * a[0] + v[1] * a[1] + v[2] * a[2]
-
-    def along(self, v: float, tangential=(0.0, 0.0, 0.0)) -> list[float]:
-        """The speedL twist (6,) [m/s, rad/s], base frame: ``v`` toward the surface along the
-        axis (or the normal of a slide) plus the ``tangential`` speed (3,)."""
-        n = self.normal if self.follow_normal else self.axis
-        return [n[0] * v + tangential[0], n[1] * v + tangential[1], n[2] * v + tangential[2],
-                0.0, 0.0, 0.0]
-
-    def force(self, sample, now: float):
-        """(F [N], force_t [s rel. t0], valid, base-frame wrench, age [s])."""
-        if sample is None:
-            return 0.0, -math.inf, False, [math.nan] * 6, math.nan
-        w = [a - b for a, b in zip(sample.wrench, self.bias)]
-        p, r = self.p, self.rot
-        f = p[0] * w[0] + p[1] * w[1] + p[2] * w[2]
-        wb = [r_[0] * w[0] + r_[1] * w[1] + r_[2] * w[2] for r_ in r] + \
-            [r_[0] * w[3] + r_[1] * w[4] + r_[2] * w[5] for r_ in r]
-        if self.follow_normal:
-            n = self.normal
-            f = -(n[0] * wb[0] + n[1] * wb[1] + n[2] * wb[2])
-        t_meas = sample.t_host - self.delay
-        return f, t_meas - self.t0, bool(sample.valid), wb, now - t_meas
-
-    def arrival(self, sample) -> float:
-        """When ``sample`` arrived at the host [s rel. t0] (-inf before the first): the
-        kernel's receive stamp where the driver has one, else the read time."""
-        if sample is None:
-            return -math.inf
-        ta = getattr(sample, "t_arrival", math.nan)
-        return (ta if math.isfinite(ta) else sample.t_host) - self.t0
-
-    def robot_force(self, st) -> float | None:
-        """The robot's own estimate of the contact force on the axis [N] (its
-        ``actual_TCP_force``: the wrench on the tool, base frame), or None."""
-        w = getattr(st, "force", None)
-        if w is None or len(w) < 3 or not all(math.isfinite(v) for v in w[:3]):
-            return None
-        a = self.normal if self.follow_normal else self.axis
-        return -(a[0] * w[0] + a[1] * w[1] + a[2] * w[2])
 
 
 def run_loop(cfg, robot: RobotPort, sensor: SensorPort, clock: Clock, rec: RowSink, estimator,
@@ -225,7 +143,7 @@ def run_loop(cfg, robot: RobotPort, sensor: SensorPort, clock: Clock, rec: RowSi
     fd = cfg.controller.force_setpoint
     out.t0 = t0 = clock.now()
     start = robot.read()
-    meter = _Meter(cfg, start.pose, force_delay, t0)
+    meter = Meter(cfg, start.pose, force_delay, t0)
     rclock = RemoteClock()
     stopped = False
     pipe: ContactPipeline | None = None
@@ -444,12 +362,24 @@ def _retract(cfg, robot, sensor, clock, rec, meter, estimator, interrupts,
     """Back to the start pose after a stop that allows it; logged as phase 3 rows, force
     included. Stops on a force above ``safety.max_force``, ``safety.invalid_samples`` bad
     samples in a row, or a command above ``safety.max_speed``; a second interrupt ends it.
-    Returns None when back at the start, else why not."""
+    Returns None when back at the start, else why not.
+
+    The robot's watchdog ends the program whenever no command reaches it for one watchdog
+    period (50 ms at 20 Hz), and the robot stops with it. The blocking ``speedStop`` before
+    a retract and ur_rtde's command handshake after it (clear, wait for ready, the first
+    ``speedL``) leave such a gap on their own; a loaded host stretches it past the period
+    (measured beside two CPU hogs: 55 ms of silence, the watchdog fired after the program
+    check and the first ``speedL`` was refused). So a refused ``speedL`` with the robot
+    still reachable and not safety-stopped restarts the script (re-armed watchdog) and
+    carries on from rest, at most :data:`RETRACT_RESTARTS` times."""
     if not robot.reachable():
         return "robot not reachable"
-    if not robot.read().program_running and not robot.restart_program():
+    restarts = 0
+    if not robot.read().program_running:
         # the blocking speedStop can outlast the watchdog, which then ends the program
-        return "control script could not be restarted"
+        if not robot.restart_program():
+            return "control script could not be restarted"
+        restarts += 1
     tc = cfg.trial
     period = 1.0 / tc.rate_hz
     fd = cfg.controller.force_setpoint
@@ -483,12 +413,21 @@ def _retract(cfg, robot, sensor, clock, rec, meter, estimator, interrupts,
             robot.speed_stop()
             return "retract command out of limits"
         twist = meter.along(v)
-        if not robot.send(twist, 0.0):
-            robot.speed_stop()
-            return "speedL refused during the retract"
+        refused = not robot.send(twist, 0.0)
+        if refused:
+            v, twist = 0.0, ZERO_TWIST  # nothing reached the arm: it is stopping or at rest
+            if restarts >= RETRACT_RESTARTS \
+                    or _failure_reason(robot, clock) == safety.PROTECTIVE_STOP \
+                    or not robot.reachable() or not robot.restart_program():
+                robot.speed_stop()
+            else:
+                restarts += 1
+                refused = False
         rec.write(trial_row(now - out.t0, st.pose, st.speed, wb, twist, s, sdot, f,
                             PlaceholderResult(PHASE_RETRACT, estimator.estimate, v), fd, age,
                             0.0))
+        if refused:
+            return "speedL refused during the retract"
         deadline += period
         now = clock.now()
         if now > deadline + period:  # after a stall: re-anchor, do not burst to catch up
