@@ -27,6 +27,8 @@ import pytest
 
 pytest.importorskip("rtde_control")
 
+from host_margins import MARGINS  # noqa: E402
+
 from semiactive import config  # noqa: E402
 from semiactive.mock.ur.process import MockProcess, private_loopback  # noqa: E402
 from semiactive.trial.recorder import read_csv  # noqa: E402
@@ -80,7 +82,7 @@ def _in_contact(out) -> bool:
 
 def test_mock_restarted_mid_trial(tmp_path):
     host = private_loopback()
-    cfg = config.load(BALLOON, ["trial.duration=8"])
+    cfg = config.load(BALLOON, MARGINS + ["trial.duration=8"])
     mock = MockProcess(cfg, host=host, sensor="udp")
     mock.start()
     try:
@@ -107,7 +109,7 @@ def test_mock_restarted_mid_trial(tmp_path):
         # the new controller was never commanded by the dying run
         assert not mock.events_named("speedL")
         # the next run against the restarted mock succeeds
-        cfg2 = config.load(BALLOON, ["trial.duration=1.0"])
+        cfg2 = config.load(BALLOON, MARGINS + ["trial.duration=1.0"])
         proc2 = _spawn(cfg2, host, tmp_path / "next")
         _, err2 = proc2.communicate(timeout=60)
         assert proc2.returncode == 0, err2
@@ -130,7 +132,7 @@ def _threads() -> set[str]:
 
 def test_back_to_back_trials_leave_nothing_behind(tmp_path):
     host = private_loopback()
-    cfg = config.load(BALLOON, ["trial.duration=0.5"])
+    cfg = config.load(BALLOON, MARGINS + ["trial.duration=0.5"])
     with MockProcess(cfg, host=host, sensor="udp") as mock:
         fds0, th0 = _fds(), _threads()
         tasks0 = len(os.listdir("/proc/self/task"))
@@ -155,7 +157,7 @@ def test_sigint_mid_trial_stops_and_leaves_the_robot_still(tmp_path):
     import signal
 
     host = private_loopback()
-    cfg = config.load(BALLOON, ["trial.duration=8"])
+    cfg = config.load(BALLOON, MARGINS + ["trial.duration=8"])
     with MockProcess(cfg, host=host, sensor="udp") as mock:
         out = tmp_path
         proc = _spawn(cfg, host, out)

@@ -24,6 +24,8 @@ from semiactive.models.sensor import measurement_delay
 
 pytest.importorskip("rtde_control")
 
+from host_margins import MARGINS  # noqa: E402
+
 from semiactive import config  # noqa: E402
 from semiactive.mock.ur.process import MockProcess  # noqa: E402
 from semiactive.trial.recorder import read_csv  # noqa: E402
@@ -47,7 +49,7 @@ sys.exit(code)
 
 
 def _cfg(extra=()):
-    return config.load(BALLOON, SHORT + list(extra))
+    return config.load(BALLOON, SHORT + MARGINS + list(extra))
 
 
 def _trial(cfg, host, out, timeout=40.0):

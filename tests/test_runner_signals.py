@@ -23,6 +23,8 @@ import pytest
 
 pytest.importorskip("rtde_control")
 
+from host_margins import MARGINS  # noqa: E402
+
 from semiactive import config  # noqa: E402
 from semiactive.mock.ur.process import MockProcess  # noqa: E402
 from semiactive.trial.recorder import read_csv  # noqa: E402
@@ -41,7 +43,7 @@ def _env() -> dict:
 def _argv(host: str, out: Path, *sets: str, yes: bool = True) -> list[str]:
     argv = [sys.executable, "-m", "semiactive.cli", "run", str(BALLOON), "--robot", host,
             "--out", str(out)]
-    for s in sets:
+    for s in MARGINS + list(sets):
         argv += ["--set", s]
     return argv + (["--yes"] if yes else [])
 
@@ -64,7 +66,7 @@ def _summary(out: Path) -> dict:
 
 
 def _cfg(*sets):
-    return config.load(BALLOON, list(sets))
+    return config.load(BALLOON, MARGINS + list(sets))
 
 
 def _no_traceback(err: str) -> None:

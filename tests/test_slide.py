@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 import pytest
+from host_margins import MARGINS
 
 from semiactive.config import ConfigError, load, updated
 from semiactive.core.normal import NormalEstimator
@@ -257,7 +258,7 @@ def test_a_fixed_normal_on_a_tilted_plate_reads_the_force_along_the_axis():
 
 @pytest.mark.parametrize("name", SLIDES)
 def test_a_slide_over_the_wire_holds_the_normal_force(name, tmp_path):
-    cfg = load(f"config/{name}.yaml")
+    cfg = load(f"config/{name}.yaml", MARGINS)
     with MockProcess(cfg, host=free_loopback()) as mock:
         code, summary = run_trial(cfg, mock.host, tmp_path / "wire", **QUIET)
     assert code == 0 and summary["stop_reason"] == "completed", summary

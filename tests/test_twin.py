@@ -12,6 +12,7 @@ configured command transport delay within 1 ms.
 from __future__ import annotations
 
 import pytest
+from host_margins import MARGINS
 
 from semiactive.config import load
 from semiactive.mock.ur.process import MockProcess, free_loopback
@@ -33,7 +34,7 @@ def _metrics(cols, fd):
 
 @pytest.mark.parametrize("name", ["balloon", "aluminum_plate"])
 def test_simulate_predicts_the_run_over_the_wire(name, tmp_path):
-    cfg = load(f"config/{name}.yaml", ["trial.duration=2.5", "trial.retract=false"])
+    cfg = load(f"config/{name}.yaml", MARGINS + ["trial.duration=2.5", "trial.retract=false"])
     fd = cfg.controller.force_setpoint
     with MockProcess(cfg, host=free_loopback()) as mock:
         code, summary = run_trial(cfg, mock.host, tmp_path / "wire", **QUIET)
