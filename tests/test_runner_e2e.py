@@ -34,6 +34,10 @@ from semiactive.worlds.ur_trial import EXIT_REFUSED, run_trial  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 BALLOON = ROOT / "config" / "balloon.yaml"
 SHORT = ["trial.duration=1.5"]
+#: how ur_rtde's reconnect thread has killed the runner after an RTDE drop (docs/safety.md,
+#: known gaps): SIGSEGV, and SIGABRT from glibc's heap check ("malloc(): mismatching
+#: next->prev_size", one full suite run beside two CPU hogs, session 3)
+LIBRARY_CRASH = (-signal.SIGSEGV, -signal.SIGABRT)
 
 _CHILD = """
 import json, sys
@@ -110,13 +114,13 @@ def test_fault_stops_trial(tmp_path, fault, reason, reachable, host):
         fired = mock.events_named("fault")
         stops = mock.events_named("speedStop")
         moves = mock.events_named("speedL")
-    if fault.startswith("rtde-drop") and code == -signal.SIGSEGV:
+    if fault.startswith("rtde-drop") and code in LIBRARY_CRASH:
         # ur_rtde's own reconnect thread can crash the process after the drop (seen once in
         # two full suite runs beside a CPU hog; docs/safety.md, known gaps). What must hold
         # even then: no motion command reached the robot after the fault.
         assert fired, "fault never fired"
         assert not [e for e in moves if e["t"] > fired[0]["t"] + 0.05]
-        pytest.xfail("ur_rtde crashed (SIGSEGV) in its reconnect path after the RTDE drop")
+        pytest.xfail(f"ur_rtde crashed (signal {-code}) in its reconnect path after the drop")
     assert code == 1, err
     s = _summary(tmp_path)
     assert s["stop_reason"] == reason
@@ -178,7 +182,7 @@ def test_the_combined_sensor_stall_and_rtde_drop_never_hangs(tmp_path, repeat):
         code, err, elapsed = _trial(cfg, host, tmp_path, timeout=60.0)
         fired = mock.events_named("fault")
         moves = mock.events_named("speedL")
-    if code == -signal.SIGSEGV:
+    if code in LIBRARY_CRASH:
         # the known ur_rtde crash in its reconnect path after the drop (test_fault_stops_trial;
         # docs/safety.md, known gaps; seen 1 in 6 runs of this test beside two CPU hogs): the
         # runner cannot guarantee against a crash inside the library. What must hold even
@@ -191,7 +195,7 @@ def test_the_combined_sensor_stall_and_rtde_drop_never_hangs(tmp_path, repeat):
         while not (tmp_path / "summary.json").exists() and time.monotonic() < deadline:
             time.sleep(0.05)
         assert _summary(tmp_path)["stop_reason"] == "internal_error"
-        pytest.xfail("ur_rtde crashed (SIGSEGV) in its reconnect path after the RTDE drop")
+        pytest.xfail(f"ur_rtde crashed (signal {-code}) in its reconnect path after the drop")
     assert code in (1, -9), err
     s = _summary(tmp_path)
     assert s["stop_reason"] in ("robot_disconnected", "sensor_stale", "internal_error"), s
