@@ -51,6 +51,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="no extra raw-socket client counting every data package")
     ap.add_argument("--latency", type=int, default=40, metavar="N",
                     help="speed steps for the command-delay measurement (0: skip)")
+    ap.add_argument("--realtime", action="store_true",
+                    help="run the mock's child SCHED_FIFO where the OS allows")
     ap.add_argument("--nice", type=int, default=0,
                     help="niceness increment of the mock process (e.g. -5, needs privileges)")
     a = ap.parse_args(argv)
@@ -59,7 +61,9 @@ def main(argv: list[str] | None = None) -> int:
     import rtde_receive
 
     cfg = config.load(a.config, [f"robot.profile={a.profile}"])
-    with MockProcess(cfg, host=a.host, sensor="none", nice=a.nice or None) as mock:
+    with MockProcess(cfg, host=a.host, sensor="none", nice=a.nice or None,
+                     realtime=a.realtime) as mock:
+        print(f"mock scheduling: {mock.realtime_granted}")
         rate = mock.rate
         control_hz = a.control_hz or rate
         r = rtde_receive.RTDEReceiveInterface(a.host)

@@ -83,13 +83,21 @@ class MockProcess(WaitsForEvents):
     ``events_path`` as JSON lines), ``truth`` (a snapshot copy of the :class:`WorkCell`),
     ``t0`` (monotonic time of tick 0; monotonic clocks agree across processes), ``period``,
     ``version``, ``profile``, ``sensor_port``, ``pid``. ``nice``: added to the child's
-    niceness (negative needs privileges; ignored if refused). ``programs_dir`` and
+    niceness (negative needs privileges; ignored if refused). ``realtime`` (default on): the
+    child's threads run SCHED_FIFO (priority :data:`~semiactive.mock.ur.rpc.MOCK_PRIORITY`, below
+    the runner's) when the OS allows, as a UR controller's real-time OS keeps its tick
+    whatever else the PC does; refused: normal scheduling (``realtime_granted`` says which).
+    Measured on 2 cores (tools/bench_mock.py, CB3, 20 s): beside two CPU hogs the worst tick
+    lateness was 7.6 ms at normal priority and 2.1 ms under SCHED_FIFO; beside about four,
+    9 ticks more than a period late (worst 8.2 ms) against none (worst 0.25 ms).
+    ``programs_dir`` and
     ``unlock_delay`` as :class:`~semiactive.mock.ur.server.MockServer`.
     """
 
     def __init__(self, cfg: Config, host: str | None = None, faults: Iterable[str] = (),
                  events_path: str | os.PathLike | None = None, sensor: str = "udp",
                  *, startup_timeout: float = 30.0, nice: int | None = None,
+                 realtime: bool = True,
                  programs_dir: str | None = None, unlock_delay: float = UNLOCK_DELAY) -> None:
         if sensor not in ("udp", "usb", "none"):
             raise ValueError(f"sensor must be udp, usb or none, got {sensor!r}")
@@ -108,6 +116,8 @@ class MockProcess(WaitsForEvents):
         self.rate = 1.0 / self.period
         self.startup_timeout = startup_timeout
         self.nice = nice
+        self.realtime = realtime
+        self.realtime_granted: str | None = None
         self.lock = threading.RLock()  # for ``with mock.lock:`` readers of snapshots
         self.banner = ""
         self.t0 = 0.0
@@ -154,7 +164,7 @@ class MockProcess(WaitsForEvents):
         self._conn.send({"cfg": self.cfg, "host": self.host, "faults": self.faults,
                          "events_path": self.events_path, "sensor": self.sensor_kind,
                          "programs_dir": self.programs_dir, "unlock_delay": self.unlock_delay,
-                         "nice": self.nice})
+                         "nice": self.nice, "realtime": self.realtime})
         try:
             msg = self._replies.get(timeout=self.startup_timeout)
         except queue.Empty:
@@ -163,6 +173,7 @@ class MockProcess(WaitsForEvents):
             self._kill()
             raise OSError(f"mock UR on {self.host} failed to start: {msg[1]}")
         info = msg[1]
+        self.realtime_granted = info.get("realtime")
         self.t0 = info["t0"]
         self.period = info["period"]
         self.rate = 1.0 / self.period

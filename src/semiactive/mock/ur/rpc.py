@@ -40,6 +40,10 @@ OPS: dict[str, Callable[..., Any]] = {
 }
 
 
+#: SCHED_FIFO priority of a real-time mock (below the runner's trial.realtime priority 50)
+MOCK_PRIORITY = 40
+
+
 def child_main(fd: int) -> int:
     """Entry point of the mock's child process: serve a :class:`MockServer` and answer the
     parent's requests over the inherited socket ``fd``; exit when the parent goes away."""
@@ -57,6 +61,15 @@ def child_main(fd: int) -> int:
     except (EOFError, OSError):
         return 1
     nice = kwargs.pop("nice", None)
+    granted = "off"
+    if kwargs.pop("realtime", False):
+        # before any server thread exists: they inherit the policy (no priority inversion
+        # through the GIL between a real-time tick and an ordinary session thread)
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(MOCK_PRIORITY))
+            granted = f"SCHED_FIFO priority {MOCK_PRIORITY}"
+        except (OSError, AttributeError) as e:
+            granted = f"SCHED_FIFO refused ({getattr(e, 'strerror', None) or e})"
     if nice:
         try:
             os.nice(int(nice))
@@ -85,7 +98,8 @@ def child_main(fd: int) -> int:
 
     fwd = threading.Thread(target=forward, name="mock-ur-events", daemon=True)
     fwd.start()
-    out.put(("ready", {"t0": server.t0, "period": server.period, "version": server.version,
+    out.put(("ready", {"realtime": granted, "t0": server.t0, "period": server.period,
+                       "version": server.version,
                        "sensor_port": server.sensor_port, "sensor": server.sensor_kind,
                        "pid": os.getpid(), "banner": server.banner()}))
     try:
