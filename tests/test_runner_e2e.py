@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -25,6 +24,7 @@ from semiactive.models.sensor import measurement_delay
 pytest.importorskip("rtde_control")
 
 from host_margins import MARGINS  # noqa: E402
+from known_gaps import LIBRARY_CRASH  # noqa: E402
 
 from semiactive import config  # noqa: E402
 from semiactive.mock.ur.process import MockProcess  # noqa: E402
@@ -34,10 +34,7 @@ from semiactive.worlds.ur_trial import EXIT_REFUSED, run_trial  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 BALLOON = ROOT / "config" / "balloon.yaml"
 SHORT = ["trial.duration=1.5"]
-#: how ur_rtde's reconnect thread has killed the runner after an RTDE drop (docs/safety.md,
-#: known gaps): SIGSEGV, and SIGABRT from glibc's heap check ("malloc(): mismatching
-#: next->prev_size", one full suite run beside two CPU hogs, session 3)
-LIBRARY_CRASH = (-signal.SIGSEGV, -signal.SIGABRT)
+
 
 _CHILD = """
 import json, sys
