@@ -103,13 +103,15 @@ def test_mock_restarted_mid_trial(tmp_path):
         t_exit = time.monotonic()
         crashed = proc.returncode in LIBRARY_CRASH
         if crashed:
-            # ur_rtde's reconnect thread killed the runner (known gap): its watchdog process
-            # still writes the summary, and the rows are on disk (each written at once)
+            # ur_rtde's reconnect thread killed the runner (known gap; also seen unloaded,
+            # after the runner had written its own summary): the summary is the runner's or
+            # its watchdog process's, and the rows are on disk (each written at once)
             deadline = time.monotonic() + 6.0
             while not (tmp_path / "cut" / "summary.json").exists() \
                     and time.monotonic() < deadline:
                 time.sleep(0.05)
-            assert _summary(tmp_path / "cut")["stop_reason"] == "internal_error"
+            s = _summary(tmp_path / "cut")
+            assert s["stop_reason"] in ("robot_disconnected", "internal_error"), s
         else:
             assert proc.returncode == 1, err
             assert "Traceback" not in err, err
@@ -123,7 +125,7 @@ def test_mock_restarted_mid_trial(tmp_path):
         cfg2 = config.load(BALLOON, MARGINS + ["trial.duration=1.0"])
         proc2 = _spawn(cfg2, host, tmp_path / "next")
         _, err2 = proc2.communicate(timeout=60)
-        assert proc2.returncode == 0, err2
+        assert proc2.returncode == 0, (err2, _summary(tmp_path / "next"), crashed)
         assert _summary(tmp_path / "next")["stop_reason"] == "completed"
         if crashed:
             pytest.xfail(f"ur_rtde crashed (signal {-proc.returncode}) reconnecting after the "
