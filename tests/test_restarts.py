@@ -17,6 +17,7 @@ from __future__ import annotations
 import inspect
 import json
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -102,7 +103,12 @@ def test_mock_restarted_mid_trial(tmp_path):
         _, err = proc.communicate(timeout=30)
         t_exit = time.monotonic()
         crashed = proc.returncode in LIBRARY_CRASH
-        if crashed:
+        if proc.returncode == -signal.SIGKILL:
+            # ur_rtde hung in its reconnect loop (GIL held) past the runner watchdog's 5 s:
+            # the watchdog process stopped the program, killed the runner and said why
+            s = _summary(tmp_path / "cut")
+            assert s["stop_reason"] == "internal_error" and "stopped advancing" in s["error"], s
+        elif crashed:
             # ur_rtde's reconnect thread killed the runner (known gap; also seen unloaded,
             # after the runner had written its own summary): the summary is the runner's or
             # its watchdog process's, and the rows are on disk (each written at once)
