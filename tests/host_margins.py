@@ -12,5 +12,8 @@ with a correct stop. Such tests run with these margins; the tests *about* those 
 against whatever the config says.
 """
 
-#: --set overrides: watchdog 100 ms, sensor silence 60 ms at 100 Hz, 20 late cycles in a row
-MARGINS = ["robot.watchdog_hz=10", "safety.stale_periods=6", "safety.overrun_cycles=20"]
+#: --set overrides: watchdog 100 ms (the code's floor), sensor silence 150 ms at 100 Hz, 20
+#: late cycles in a row. 150 ms because on an idle clean-clone CI machine the mock's sensor
+#: went silent for more than 60 ms in the first trial of a fresh mock (twice, cause not found:
+#: the runner's loop kept its period; the mock child stalled)
+MARGINS = ["robot.watchdog_hz=10", "safety.stale_periods=15", "safety.overrun_cycles=20"]
