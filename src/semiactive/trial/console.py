@@ -42,7 +42,8 @@ class LiveStatus:
     @staticmethod
     def text(snap: tuple) -> str:
         phase, force, s, k, t, period_ms = snap
-        per = f"  T={period_ms:5.2f} ms" if period_ms is not None else ""
+        # the first cycle has no period yet: the field stays, so the line keeps its shape
+        per = f"  T={period_ms:5.2f} ms" if period_ms is not None else "  T=   -- ms"
         return (f"[{t:6.2f} s] {PHASE_NAMES.get(int(phase), phase):8s} F={force:7.2f} N  "
                 f"s={s * 1000:7.2f} mm  k_hat={k:8.1f} N/m{per}")
 
