@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -100,16 +101,17 @@ class Path:
     speed: float
     accel: float
 
-    @property
+    @cached_property
     def cumulative(self) -> np.ndarray:
+        """Arc length [m] at each point (computed once: the reference reads it every cycle)."""
         d = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
         return np.concatenate([[0.0], np.cumsum(d)])
 
-    @property
+    @cached_property
     def length(self) -> float:
         return float(self.cumulative[-1])
 
-    @property
+    @cached_property
     def duration(self) -> float:
         return profile_duration(self.length, self.speed, self.accel)
 
