@@ -242,6 +242,7 @@ def test_limits_in_force_names_each_source(tmp_path):
     assert "safety.max_penetration" in text and f"cell limits {p}" in text
 
 
+@pytest.mark.wire
 def test_cli_limits_option_exit_2_one_line(tmp_path):
     p = _cell(tmp_path, "max_force: 30\n")
     argv = [sys.executable, "-m", "semiactive.cli", "check", str(BALLOON), "--limits", str(p)]

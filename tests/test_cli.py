@@ -13,6 +13,9 @@ import pytest
 from semiactive.cli import main
 from semiactive.trial.recorder import COLUMNS, read_csv
 
+pytestmark = pytest.mark.wire
+
+
 SUMMARY_KEYS = {"mode", "stop_reason", "contact_time_s", "peak_force_N", "overshoot_pct",
                 "settling_time_s", "contact_losses", "final_force_N", "k_e_estimate",
                 "b_e_estimate", "samples", "loop"}

@@ -210,7 +210,7 @@ def _schema() -> dict:
 
 @pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.stem)
 def test_schema_accepts_the_shipped_configs(path):
-    jsonschema = pytest.importorskip("jsonschema")
+    import jsonschema
     jsonschema.validate(yaml.safe_load(path.read_text()), _schema())
 
 
@@ -224,7 +224,7 @@ def test_schema_accepts_the_shipped_configs(path):
 ])
 def test_schema_refuses_what_the_loader_refuses(doc):
     """An independent validator (jsonschema) with our schema agrees with the loader."""
-    jsonschema = pytest.importorskip("jsonschema")
+    import jsonschema
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(doc, _schema())
     with pytest.raises(ConfigError):

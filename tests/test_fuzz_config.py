@@ -217,6 +217,7 @@ def test_cli_simulate_bad_file_exit_2_one_line(text):
     assert len(err.strip().splitlines()) == 1, err
 
 
+@pytest.mark.wire
 def test_cli_subprocess_sample_one_line():
     """One real process: the fuzzers' kinds of input give exit 2 and one stderr line."""
     for sets in (["controller.mass=[1, {a: b}]"], ["robot.axis=.nan"],

@@ -15,6 +15,7 @@ import struct
 from pathlib import Path
 
 import pytest
+import rtde_receive
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -23,7 +24,8 @@ from semiactive.mock.ur import rtde_protocol as rp
 from semiactive.mock.ur.process import MockProcess, private_loopback
 from semiactive.mock.ur.rawclient import RawRtdeClient, wait_until
 
-rtde_receive = pytest.importorskip("rtde_receive")
+pytestmark = pytest.mark.wire
+
 
 ROOT = Path(__file__).resolve().parents[1]
 HOST = private_loopback()

@@ -18,6 +18,7 @@ import socket
 import threading
 import time
 
+import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
@@ -312,6 +313,7 @@ datagram = st.one_of(
 )
 
 
+@pytest.mark.wire
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(datagram, max_size=15), values6)
 def test_udp_driver_survives_random_datagrams(grams, final_values):

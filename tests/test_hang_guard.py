@@ -8,13 +8,19 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from semiactive.trial.recorder import COLUMNS, read_csv
+
+pytestmark = pytest.mark.wire
 
 ROOT = Path(__file__).resolve().parents[1]
 
 HUNG_RUNNER = """
 import sys, time
 from pathlib import Path
+
+import pytest
 from semiactive.trial.hang_guard import HangGuard
 out = Path(sys.argv[1])
 g = HangGuard(out, time.monotonic(), None, 29999, deadline=float(sys.argv[2]))
@@ -60,6 +66,8 @@ def test_a_hung_runner_is_ended_with_a_stop_row_and_a_summary(tmp_path):
 DONE_RUNNER = """
 import sys, time
 from pathlib import Path
+
+import pytest
 from semiactive.trial.hang_guard import HangGuard
 g = HangGuard(Path(sys.argv[1]), time.monotonic(), None, 29999, deadline=0.3)
 for _ in range(5):
@@ -82,7 +90,10 @@ def test_a_runner_that_finished_is_left_alone(tmp_path):
 KILLED_RUNNER = """
 import os, signal, sys, time
 from pathlib import Path
+
+import pytest
 from semiactive.trial.hang_guard import HangGuard
+
 g = HangGuard(Path(sys.argv[1]), time.monotonic(), None, 29999, deadline=30.0)
 g.beat()
 os.kill(os.getpid(), signal.SIGKILL)

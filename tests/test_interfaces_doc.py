@@ -355,6 +355,7 @@ def _type_ok(doc_type: str, v) -> bool:
     return isinstance(v, _JSON_TYPES[base])
 
 
+@pytest.mark.wire
 def test_summary_fields_of_a_simulated_trial_are_listed(simulated):
     """Every field a completed simulated trial writes, and no other unless its meaning ends
     with "(only then)" (written only in some trials)."""
@@ -389,6 +390,7 @@ def test_summary_types_agree_with_the_reader():
         assert ok, f"summary.json {key}: the doc says {doc!r}, read_summary expects {kind}"
 
 
+@pytest.mark.wire
 def test_trial_json_keys_of_a_simulated_trial_are_listed(simulated):
     meta = simulated[1]
     rows = {_plain(r[0]): r for r in _table("Trial folder", "`trial.json`")}

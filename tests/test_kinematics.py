@@ -82,7 +82,7 @@ def test_rotation_vector_round_trip_including_near_pi():
 
 
 def test_rotation_vector_agrees_with_math3d():
-    m3d = pytest.importorskip("math3d", reason="math3d (urx's maths library) not installed")
+    import math3d as m3d
     rng = np.random.default_rng(5)
     for _ in range(20):
         rv = rng.normal(size=3)

@@ -39,6 +39,7 @@ def _one_line_exit_2(proc: subprocess.CompletedProcess, path, words: str) -> Non
     assert str(path) in lines[0] and words in lines[0], lines[0]
 
 
+@pytest.mark.wire
 def test_offline_reproduces_the_online_estimate(trial):
     text = learn_offline(trial)
     rows = {r.split("|")[1].strip(): r.split("|")[2:4] for r in text.splitlines()
@@ -49,6 +50,7 @@ def test_offline_reproduces_the_online_estimate(trial):
     assert "trusted:" in text
 
 
+@pytest.mark.wire
 def test_without_force_time_alignment_damping_is_biased_by_k_tau(trial):
     """A logged row pairs the newest robot state (measured at ``state_t``) with the newest force
     sample (``force_age`` old, ~8 ms): F(t - tau) ~ k x + (b - k tau) xdot with tau the
@@ -69,6 +71,7 @@ def test_without_force_time_alignment_damping_is_biased_by_k_tau(trial):
     assert e_al.b - e_raw.b == pytest.approx(e_al.k * tau, rel=0.2)
 
 
+@pytest.mark.wire
 def test_a_yaml_config_is_refused():
     _one_line_exit_2(_cli("config/balloon.yaml"), "config/balloon.yaml", "YAML config")
 
@@ -79,12 +82,14 @@ def test_a_yaml_config_is_refused():
     (b"\xff\xfe\x00\x81garbage\x9c\n" * 20, "not a text file"),
     (b"timestamp,x\n", "missing columns"),
 ], ids=["empty", "other_csv", "binary", "few_columns"])
+@pytest.mark.wire
 def test_wrong_files_are_one_line_and_exit_2(tmp_path, content, words):
     p = tmp_path / "trial.csv"
     p.write_bytes(content)
     _one_line_exit_2(_cli(str(p)), p, words)
 
 
+@pytest.mark.wire
 def test_a_torn_row_in_the_middle_is_reported_with_its_line(tmp_path, trial):
     lines = trial.read_text().splitlines(keepends=True)
     lines[40] = lines[40][: len(lines[40]) // 2] + "\n"
@@ -109,6 +114,7 @@ def test_no_contact_is_one_line(tmp_path, trial):
         learn_offline(p)
 
 
+@pytest.mark.wire
 def test_survives_a_closed_pipe(trial):
     r, w = os.pipe()
     os.close(r)  # the reader is gone before anything is written (as `| head` after 3 lines)
@@ -132,6 +138,7 @@ def test_a_broken_pipe_reaches_the_command_line_that_quiets_it(trial):
         cli_learn(trial, Closed())
 
 
+@pytest.mark.wire
 def test_help_explains_trusted():
     proc = _cli("--help")
     assert proc.returncode == 0 and "trusted" in proc.stdout and "95 %" in proc.stdout

@@ -20,6 +20,9 @@ from semiactive.mock.ur.process import private_loopback
 from semiactive.mock.ur.rawclient import wait_until
 from semiactive.mock.ur.server import MockServer
 
+pytestmark = pytest.mark.wire
+
+
 ROOT = Path(__file__).resolve().parents[1]
 UNLOCK = 0.3  # s: the mock's unlock delay in these tests (a controller: 5 s)
 CANNOT_UNLOCK = ("Cannot unlock protective stop until 5s after occurrence. Always inspect "
@@ -243,7 +246,8 @@ def test_shutdown_answers_then_closes_every_port(programs, ask):
 
 
 def test_ur_rtde_dashboard_client(programs):
-    dashboard_client = pytest.importorskip("dashboard_client")
+    import dashboard_client
+
     from semiactive.mock.ur.process import MockProcess
 
     cfg = config.load(ROOT / "config" / "balloon.yaml", ["robot.profile=e-series"])

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import rtde_control
+import rtde_receive
 
 from semiactive import config
 from semiactive.mock.ur.process import MockProcess, private_loopback
@@ -18,8 +20,8 @@ from semiactive.worlds.ur_constants import RUNTIME_PAUSED as PAUSED
 from semiactive.worlds.ur_constants import RUNTIME_PLAYING as PLAYING
 from semiactive.worlds.ur_constants import RUNTIME_STOPPED as STOPPED
 
-rtde_control = pytest.importorskip("rtde_control")
-rtde_receive = pytest.importorskip("rtde_receive")
+pytestmark = pytest.mark.wire
+
 
 ROOT = Path(__file__).resolve().parents[1]
 CFG = ROOT / "config" / "balloon.yaml"

@@ -10,13 +10,15 @@ import time
 from pathlib import Path
 
 import pytest
+import rtde_receive
 
 from semiactive import config
 from semiactive.mock.ur import rtde_protocol as rp
 from semiactive.mock.ur.process import MockProcess, private_loopback
 from semiactive.mock.ur.rawclient import RawRtdeClient, wait_until
 
-rtde_receive = pytest.importorskip("rtde_receive")
+pytestmark = pytest.mark.wire
+
 
 ROOT = Path(__file__).resolve().parents[1]
 HOST = private_loopback()

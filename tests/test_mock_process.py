@@ -12,6 +12,9 @@ import pytest
 from semiactive import config
 from semiactive.mock.ur.process import CONTROLLER_PORTS, MockProcess, free_loopback
 
+pytestmark = pytest.mark.wire
+
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

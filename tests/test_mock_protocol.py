@@ -124,6 +124,7 @@ def server(tmp_path_factory):
         yield s
 
 
+@pytest.mark.wire
 def test_handshake_recipe_ids_and_errors(server):
     with RawRtdeClient(HOST) as c:
         assert c.protocol(2)
@@ -154,6 +155,7 @@ def test_handshake_recipe_ids_and_errors(server):
         assert not f.protocol(3)
 
 
+@pytest.mark.wire
 def test_stream_at_requested_frequency_and_pause(server):
     with RawRtdeClient(HOST) as c:
         c.handshake(["timestamp", "actual_TCP_pose", "runtime_state"], 25.0)
@@ -175,6 +177,7 @@ def test_stream_at_requested_frequency_and_pause(server):
                 c.read_message()
 
 
+@pytest.mark.wire
 def test_inputs_write_registers_and_io(server):
     with RawRtdeClient(HOST) as c:
         names = ["input_int_register_7", "input_double_register_9", "standard_digital_output_mask",
@@ -193,6 +196,7 @@ def test_inputs_write_registers_and_io(server):
         assert server.value("input_int_register_7") == (42,)
 
 
+@pytest.mark.wire
 def test_minimal_script_and_speedl_handshake(server):
     """A hand-made control session: upload, ready = 1, speedL (realtime) keeps 1,
     stopScript ends the program."""
@@ -219,6 +223,7 @@ def test_minimal_script_and_speedl_handshake(server):
     assert speedl and speedl[-1]["speed"][0] == pytest.approx(0.01)
 
 
+@pytest.mark.wire
 def test_events_file_is_json_lines(server):
     lines = server.events_file.read_text().splitlines()
     recs = [json.loads(line) for line in lines]
@@ -227,6 +232,7 @@ def test_events_file_is_json_lines(server):
     assert {"connect", "disconnect", "script", "stopScript"} <= {r["event"] for r in recs}
 
 
+@pytest.mark.wire
 def test_unknown_message_types_get_a_text_message_and_the_connection_stays(server):
     with RawRtdeClient(HOST) as c:
         assert c.protocol(2)
@@ -248,9 +254,10 @@ def test_unknown_message_types_get_a_text_message_and_the_connection_stays(serve
                                               rp.GET_URCONTROL_VERSION))[1] == 15
 
 
+@pytest.mark.wire
 def test_usb_sensor_is_a_pty_fed_by_the_work_cell():
     cfg = config.load(ROOT / "config" / "balloon.yaml")
-    pytest.importorskip("semiactive.mock.optoforce")
+    import semiactive.mock.optoforce  # noqa: F401
     with MockServer(cfg, host=private_loopback(), sensor="usb") as s:
         path = s.sensor_port
         assert isinstance(path, str) and path.startswith("/dev/")
@@ -266,6 +273,7 @@ def test_usb_sensor_is_a_pty_fed_by_the_work_cell():
             os.close(fd)
 
 
+@pytest.mark.wire
 def test_run_mock_serves_until_sigterm(tmp_path):
     events = tmp_path / "ev.jsonl"
     host = private_loopback()

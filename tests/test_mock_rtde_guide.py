@@ -21,6 +21,9 @@ from semiactive.mock.ur.process import private_loopback
 from semiactive.mock.ur.rawclient import RawRtdeClient, wait_until
 from semiactive.mock.ur.server import MockServer
 
+pytestmark = pytest.mark.wire
+
+
 ROOT = Path(__file__).resolve().parents[1]
 CB3_HOST, E_HOST = private_loopback(), private_loopback()
 

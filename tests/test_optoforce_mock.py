@@ -19,6 +19,9 @@ from semiactive.worlds.optoforce.codec import (
 )
 from semiactive.worlds.optoforce.driver import ForceSensorDriver, UdpRdtDriver, UsbDaqDriver
 
+pytestmark = pytest.mark.wire
+
+
 HOST = "127.0.0.61"
 NOISE = 0.05
 TRUE = [3.0, -4.0, 25.0, 0.2, -0.1, 0.05]

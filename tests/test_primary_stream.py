@@ -75,7 +75,7 @@ def test_kinematics_info_carries_the_dh_table():
 
 
 def test_urx_parser_reads_pose_joints_and_mode_from_a_3_4_controller():
-    urx_mon = pytest.importorskip("urx.ursecmon", reason="urx is not installed")
+    import urx.ursecmon as urx_mon
     p = urx_mon.ParserUtils()
     s = state(digital_out=0b1000)
     d = p.parse(pr.robot_state_message(s, CB3_32))
@@ -91,7 +91,7 @@ def test_urx_parser_reads_pose_joints_and_mode_from_a_3_4_controller():
 def test_urx_0_11_does_not_recognise_the_47_byte_robot_mode_data_of_3_5_and_later():
     """The limitation urx users report on real 3.5+ and e-Series controllers (python-urx
     issues 41 and 112): its parser falls back to version (0, 0)."""
-    urx_mon = pytest.importorskip("urx.ursecmon", reason="urx is not installed")
+    import urx.ursecmon as urx_mon
     for v in (CB3, ESERIES):
         p = urx_mon.ParserUtils()
         d = p.parse(pr.robot_state_message(state(), v))

@@ -40,6 +40,7 @@ def _parse(text):
     return header, rows
 
 
+@pytest.mark.wire
 def test_report_metrics_equal_summary_json(trials, tmp_path):
     text = compare(trials)
     header, rows = _parse(text)
@@ -58,6 +59,7 @@ def test_report_metrics_equal_summary_json(trials, tmp_path):
     assert list(rows)[0] == "trial.config_name"  # identity first
 
 
+@pytest.mark.wire
 def test_overlay_aligned_at_first_contact(trials, tmp_path):
     data = overlay_figure(trials, tmp_path / "o.png")
     assert (tmp_path / "o.png").is_file()
@@ -119,6 +121,7 @@ def test_cli_report_rejects_folder_without_files(trials, tmp_path):
         cli_report([str(empty)], None)
 
 
+@pytest.mark.wire
 def test_overlay_says_when_a_trial_had_no_contact(tmp_path):
     cfg = load("config/balloon.yaml", ["trial.max_approach_time=0.3"])  # stops before contact
     d = tmp_path / "nocontact"

@@ -25,9 +25,7 @@ import time
 from pathlib import Path
 
 import pytest
-
-pytest.importorskip("rtde_control")
-
+import rtde_control  # noqa: F401 - a required dependency: fail, never skip
 from host_margins import MARGINS  # noqa: E402
 from known_gaps import LIBRARY_CRASH  # noqa: E402
 
@@ -35,6 +33,8 @@ from semiactive import config  # noqa: E402
 from semiactive.mock.ur.process import MockProcess, private_loopback  # noqa: E402
 from semiactive.trial.recorder import read_csv  # noqa: E402
 from semiactive.worlds.ur_trial import run_trial  # noqa: E402
+
+pytestmark = pytest.mark.wire
 
 ROOT = Path(__file__).resolve().parents[1]
 BALLOON = ROOT / "config" / "balloon.yaml"
@@ -46,6 +46,7 @@ _CHILD = """
 import json, sys
 from semiactive import config
 from semiactive.worlds.ur_trial import run_trial
+
 a = json.loads(sys.argv[1])
 cfg = config.from_dict(a["config"], "balloon")
 code, summary = run_trial(cfg, a["host"], a["out"], **a["kw"])

@@ -16,20 +16,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from semiactive.core import supervisor as safety
-from semiactive.core.supervisor import Limits
-from semiactive.models.sensor import measurement_delay
-
-pytest.importorskip("rtde_control")
-
+import rtde_control  # noqa: F401 - a required dependency: fail, never skip
 from host_margins import MARGINS  # noqa: E402
 from known_gaps import LIBRARY_CRASH  # noqa: E402
 
 from semiactive import config  # noqa: E402
+from semiactive.core import supervisor as safety
+from semiactive.core.supervisor import Limits
 from semiactive.mock.ur.process import MockProcess  # noqa: E402
+from semiactive.models.sensor import measurement_delay
 from semiactive.trial.recorder import read_csv  # noqa: E402
 from semiactive.worlds.ur_trial import EXIT_REFUSED, run_trial  # noqa: E402
+
+pytestmark = pytest.mark.wire
 
 ROOT = Path(__file__).resolve().parents[1]
 BALLOON = ROOT / "config" / "balloon.yaml"
@@ -40,6 +39,7 @@ _CHILD = """
 import json, sys
 from semiactive import config
 from semiactive.worlds.ur_trial import run_trial
+
 a = json.loads(sys.argv[1])
 cfg = config.from_dict(a["config"], "balloon")
 code, summary = run_trial(cfg, a["host"], a["out"], progress=False, echo=False)

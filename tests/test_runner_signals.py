@@ -20,14 +20,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-pytest.importorskip("rtde_control")
-
+import rtde_control  # noqa: F401 - a required dependency: fail, never skip
 from host_margins import MARGINS  # noqa: E402
 
 from semiactive import config  # noqa: E402
 from semiactive.mock.ur.process import MockProcess  # noqa: E402
 from semiactive.trial.recorder import read_csv  # noqa: E402
+
+pytestmark = pytest.mark.wire
+
 
 ROOT = Path(__file__).resolve().parents[1]
 BALLOON = ROOT / "config" / "balloon.yaml"

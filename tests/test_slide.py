@@ -257,6 +257,7 @@ def test_a_fixed_normal_on_a_tilted_plate_reads_the_force_along_the_axis():
 
 
 @pytest.mark.parametrize("name", SLIDES)
+@pytest.mark.wire
 def test_a_slide_over_the_wire_holds_the_normal_force(name, tmp_path):
     cfg = load(f"config/{name}.yaml", MARGINS)
     with MockProcess(cfg, host=free_loopback()) as mock:

@@ -19,12 +19,14 @@ import time
 from pathlib import Path
 
 import pytest
-
-pytest.importorskip("rtde_control")
+import rtde_control  # noqa: F401 - a required dependency: fail, never skip
 
 from semiactive import config  # noqa: E402
 from semiactive.mock.ur.process import MockProcess, free_loopback  # noqa: E402
 from semiactive.trial.recorder import read_csv  # noqa: E402
+
+pytestmark = pytest.mark.wire
+
 
 ROOT = Path(__file__).resolve().parents[1]
 SETS = ["trial.duration=3.0", "robot.watchdog_hz=10", "trial.retract=false"]

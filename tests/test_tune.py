@@ -88,6 +88,7 @@ def test_stiffness_range_every_stiffness_stable_and_within_limits():
         assert _meets(cfg, res, cols, m, 10.0)
 
 
+@pytest.mark.wire
 def test_cli_tune_writes_overlay_usable_by_load(tmp_path, capsys):
     trial = tmp_path / "trial"
     cfg = load(BALLOON, ["trial.duration=2"])

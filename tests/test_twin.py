@@ -25,6 +25,9 @@ from semiactive.worlds.sim import recorded_phases, simulate
 from semiactive.worlds.ur import URBackend
 from semiactive.worlds.ur_trial import run_trial
 
+pytestmark = pytest.mark.wire
+
+
 QUIET = {"confirm": False, "progress": False, "echo": False}
 
 

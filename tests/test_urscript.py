@@ -421,6 +421,7 @@ def _robot_messages(sock, want: int, timeout: float = 10.0) -> list[tuple[int, b
     raise AssertionError(f"no robot message of type {want}: {out}")
 
 
+@pytest.mark.wire
 def test_a_program_on_30002_runs_and_its_textmsg_reaches_30001(tmp_path):
     with _mock_server(tmp_path) as mock:
         with socket.create_connection((mock.host, 30001)) as p1, \
@@ -438,6 +439,7 @@ def test_a_program_on_30002_runs_and_its_textmsg_reaches_30001(tmp_path):
         assert same_pose(kin.forward(kin.UR10, q), mock.value("actual_TCP_pose"))
 
 
+@pytest.mark.wire
 def test_dashboard_plays_a_urp_through_its_script(tmp_path):
     (tmp_path / "wave.urp").write_bytes(b"\x1f\x8b not read: Polyscope's XML")
     (tmp_path / "wave.script").write_text(
@@ -459,6 +461,7 @@ def test_dashboard_plays_a_urp_through_its_script(tmp_path):
         assert same_pose(kin.forward(kin.UR10E, q), mock.value("actual_TCP_pose"))
 
 
+@pytest.mark.wire
 def test_a_runtime_error_stops_the_program_and_is_reported_on_30001(tmp_path):
     with _mock_server(tmp_path) as mock, socket.create_connection((mock.host, 30001)) as p1:
         p1.sendall(b"def oops():\n  sleep(0.05)\n  x = [1, 2][5]\nend\n")
@@ -469,11 +472,13 @@ def test_a_runtime_error_stops_the_program_and_is_reported_on_30001(tmp_path):
         assert not mock.status()["program_running"]
 
 
+@pytest.mark.wire
 def test_ur_rtde_moves_the_joints_and_asks_the_arm_for_its_kinematics():
     """ur_rtde's RTDEControlInterface (its own control script, emulated) on the arm: moveJ
     and moveL move the joints with the TCP; IK, FK and the limit checks answer for real."""
-    rtde_control = pytest.importorskip("rtde_control")
-    rtde_receive = pytest.importorskip("rtde_receive")
+    import rtde_control
+    import rtde_receive
+
     from semiactive.mock.ur.process import MockProcess
     root = Path(__file__).resolve().parents[1]
     cfg = config.load(root / "config" / "balloon.yaml")
@@ -522,6 +527,7 @@ def test_ur_rtde_moves_the_joints_and_asks_the_arm_for_its_kinematics():
             r.disconnect()
 
 
+@pytest.mark.wire
 def test_a_movej_interrupted_by_a_protective_stop_finishes_after_play(tmp_path):
     with _mock_server(tmp_path) as mock, socket.create_connection((mock.host, 30002)) as p2:
         q0 = np.array(mock.value("actual_q"))
@@ -545,6 +551,7 @@ def test_a_movej_interrupted_by_a_protective_stop_finishes_after_play(tmp_path):
         assert np.array(mock.value("actual_q")) == pytest.approx(goal, abs=1e-9)
 
 
+@pytest.mark.wire
 def test_a_secondary_program_runs_beside_the_main_one_and_may_not_move(tmp_path):
     with _mock_server(tmp_path) as mock, socket.create_connection((mock.host, 30002)) as p2:
         p2.sendall(b"def main():\n  while True:\n    sync()\n  end\nend\n")

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import urx  # a dev dependency (pyproject): a broken install fails here, never skips
 
 from semiactive import config
 from semiactive.mock.ur import kinematics as kin
@@ -27,15 +28,7 @@ from semiactive.mock.ur import primary as pr
 from semiactive.mock.ur.process import private_loopback
 from semiactive.mock.ur.server import MockServer
 
-try:
-    import urx
-except Exception as exc:  # pragma: no cover - depends on the environment
-    urx = None
-    URX_MISSING = f"urx (and math3d) not importable: {exc!r}; pip install urx"
-else:
-    URX_MISSING = ""
-
-pytestmark = pytest.mark.skipif(urx is None, reason=URX_MISSING or "urx missing")
+pytestmark = pytest.mark.wire
 
 ROOT = Path(__file__).resolve().parents[1]
 
