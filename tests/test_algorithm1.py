@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from semiactive.config import ConfigError, from_dict
-from semiactive.core.pipeline import ContactPipeline, build_estimator
+from semiactive.core.pipeline import ContactPipeline
+from semiactive.estimation.build import build_estimator
 from semiactive.estimation.estimators import LbfgsEstimator, safe_x_fd
 from semiactive.estimation.optimiser import lbfgs_minimize, weak_wolfe_line_search
 from semiactive.estimation.paper import PaperLbfgsEstimator, sample_cost

@@ -16,7 +16,7 @@ import pytest
 import semiactive.core.pipeline as pipeline
 import semiactive.worlds.sim as sim
 from semiactive.config import load
-from semiactive.core.pipeline import SurfaceDetector, surface_from_history
+from semiactive.core.contact import SurfaceDetector, surface_from_history
 from semiactive.core.tare import tare
 from semiactive.models.sensor import SensorErrors, SimForceSensor
 

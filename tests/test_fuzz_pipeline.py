@@ -21,9 +21,9 @@ from semiactive.core.pipeline import (
     PHASE_DONE,
     PHASE_STOPPED,
     ContactPipeline,
-    build_estimator,
 )
 from semiactive.core.supervisor import Measurement, Supervisor
+from semiactive.estimation.build import build_estimator
 
 ROOT = Path(__file__).resolve().parents[1]
 REASONS = {safety.COMPLETED, safety.FORCE_LIMIT, safety.SPEED_LIMIT, safety.WORKSPACE,
@@ -69,7 +69,9 @@ def measurement_steps(draw):
 def _run(cfg, steps, unbounded=False):
     pipe = ContactPipeline(cfg, build_estimator(cfg), start_time=0.0)
     if unbounded:
-        pipe.supervisor = Supervisor(dataclasses.replace(pipe.supervisor.limits, **UNBOUNDED))
+        lim = dataclasses.replace(pipe.supervisor.limits, **UNBOUNDED)
+        pipe.supervisor = Supervisor(lim)
+        pipe.params = dataclasses.replace(pipe.params, limits=lim)
     t = 0.0
     stopped_at = None
     results = []

@@ -3,8 +3,9 @@
 import numpy as np
 
 from semiactive.config import load
-from semiactive.core.pipeline import PHASE_CONTACT, ContactPipeline, build_estimator
+from semiactive.core.pipeline import PHASE_CONTACT, ContactPipeline
 from semiactive.core.supervisor import Measurement
+from semiactive.estimation.build import build_estimator
 from semiactive.worlds.sim import simulate
 
 

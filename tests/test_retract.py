@@ -11,7 +11,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from semiactive import config
-from semiactive.core.pipeline import PHASE_RETRACT, build_estimator
+from semiactive.core.pipeline import PHASE_RETRACT
+from semiactive.estimation.build import build_estimator
 from semiactive.trial.loop import RETRACT_RESTARTS, ListSink, LoopOutcome, _retract
 from semiactive.trial.meter import Meter
 from semiactive.trial.recorder import INDEX

@@ -119,7 +119,7 @@ def checked_trial(k, monkeypatch, rezero_at=None):
     import semiactive.core.pipeline as pipeline
     import semiactive.worlds.sim as sim
     from semiactive.config import load
-    from semiactive.core.pipeline import SurfaceDetector
+    from semiactive.core.contact import SurfaceDetector
 
     cfg = load("config/balloon.yaml", [f"environment.stiffness={k}",
                                        "environment.force_noise=0.5",

@@ -32,12 +32,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from semiactive.analysis.batch import LATE_WINDOW, STOP_NAMES, learning_n_trust, simulate_batch
+from semiactive.analysis.batch import STOP_NAMES, learning_n_trust, simulate_batch
 from semiactive.analysis.slide_check import slide_report
 from semiactive.analysis.stability import Analysis, analyse
 from semiactive.config import Config, updated
-from semiactive.core.pipeline import PHASE_CONTACT
-from semiactive.trial.metrics import BAND
+from semiactive.trial.metrics import BAND, hold_metrics
 
 PHASE_SEEDS = 2   # the configured seed and the next ones
 
@@ -70,22 +69,20 @@ def run_failure(stop_reason: str, late_losses: int, late_outside: bool, ripple_N
 def trace_failure(cols: dict[str, np.ndarray], stop_reason: str | None, duration: float,
                   force_setpoint: float) -> str | None:
     """:func:`run_failure` of a recorded trace (``trial.csv`` columns; ``duration``: the
-    configured hold [s]). A hold shorter than ``duration`` is ``stop: ...``."""
-    hold = cols["phase"] == PHASE_CONTACT
+    configured hold [s]), from its :func:`~semiactive.trial.metrics.hold_metrics`. A hold
+    shorter than ``duration`` is ``stop: ...``."""
     reason = stop_reason or "completed"
-    if not hold.any():
+    t = cols["timestamp"]
+    h = hold_metrics(t, cols["F"], cols["phase"], cols["in_contact"], force_setpoint,
+                     float(t[0]) if t.size else 0.0)
+    if not h["has_hold"]:
         return run_failure("no contact" if reason == "completed" else reason, 0, True,
                            math.inf, force_setpoint)
-    t, f = cols["timestamp"][hold], cols["F"][hold]
-    c = cols["in_contact"][hold] > 0.5
-    if t[-1] - t[0] < duration - 2.5 * (t[1] - t[0] if t.size > 1 else 0.0):
+    step = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    if h["hold_s"] < duration - 2.5 * step:
         reason = reason if reason != "completed" else "incomplete"
-    late = t >= t[-1] - LATE_WINDOW
-    drops = c[:-1] & ~c[1:]
-    late_losses = int(np.sum(drops & late[1:]))
-    outside = bool(np.any(np.abs(f[late] - force_setpoint) > BAND * force_setpoint))
-    ripple = float(np.max(f[late]) - np.min(f[late]))
-    return run_failure(reason, late_losses, outside, ripple, force_setpoint)
+    return run_failure(reason, int(h["late_losses"]), bool(h["late_outside"]),
+                       float(h["ripple_N"]), force_setpoint)
 
 
 @dataclass(frozen=True)

@@ -37,8 +37,9 @@ from typing import TextIO
 import numpy as np
 
 from semiactive.config import ConfigError, from_dict
-from semiactive.core.pipeline import PHASE_CONTACT, PHASE_ZERO, build_estimator
+from semiactive.core.pipeline import PHASE_CONTACT, PHASE_ZERO
 from semiactive.core.timing import TimeAligner
+from semiactive.estimation.build import build_estimator
 from semiactive.estimation.estimate import TRUSTED_HELP
 from semiactive.estimation.estimators import (
     BatchLeastSquares,

@@ -43,9 +43,7 @@ from tqdm import tqdm
 
 from semiactive.analysis.batch import (
     STOP_NAMES,
-    STOP_NONE,
     learning_n_trust,
-    secant_stiffness,
     simulate_batch,
     x_fd_before_after,
 )
@@ -54,7 +52,9 @@ from semiactive.analysis.stability import LoopModel, loop_model
 from semiactive.analysis.tune_report import format_result, overlay_sets, write_outputs
 from semiactive.config import Config, load, updated
 from semiactive.core.control import bv_limit
+from semiactive.core.supervisor import GO
 from semiactive.trial.metrics import trial_metrics
+from semiactive.worlds.sim import truth_stiffness
 
 __all__ = ["STOP_NAMES", "simulate_batch", "tune", "cli_tune"]
 
@@ -319,11 +319,11 @@ def tune(cfg: Config, max_overshoot_pct: float, stiffness_range: tuple[float, fl
         if not (0 < lo <= hi and math.isfinite(hi)):
             raise ValueError(f"stiffness range {lo}:{hi}: need 0 < LO <= HI")
         ks = sorted({lo, math.sqrt(lo * hi), hi})
-        grid = [secant_stiffness(cfg, k) for k in np.geomspace(lo, hi, grid_points)] \
-            if hi > lo else [secant_stiffness(cfg, lo)]
+        grid = [truth_stiffness(cfg, k) for k in np.geomspace(lo, hi, grid_points)] \
+            if hi > lo else [truth_stiffness(cfg, lo)]
     else:
         ks = [cfg.environment.stiffness]
-        grid = [secant_stiffness(cfg, ks[0])]
+        grid = [truth_stiffness(cfg, ks[0])]
     n_trust = learning_n_trust(_with_gains(cfg, cfg.controller.lam, cfg.controller.bf,
                                            cfg.controller.bv_max, ks[len(ks) // 2]))
     rng = np.random.default_rng(seed)
@@ -351,7 +351,7 @@ def tune(cfg: Config, max_overshoot_pct: float, stiffness_range: tuple[float, fl
                 bar.update(m - seen[0])
                 rad = stability_margin(cfg, g[:, 0], g[:, 1], g[:, 2], grid, prior_xfd)
                 w = {key: r[key].reshape(m, nk) for key in r}
-                stops = np.where(w["completed"] | (w["stop"] != STOP_NONE), w["stop"], -1)
+                stops = np.where(w["completed"] | (w["stop"] != GO), w["stop"], -1)
                 parts.append({
                     "g": g, "radius": rad,
                     "overshoot_pct": w["overshoot_pct"].max(axis=1),
@@ -360,7 +360,7 @@ def tune(cfg: Config, max_overshoot_pct: float, stiffness_range: tuple[float, fl
                     "max_speed": w["max_speed"].max(axis=1),
                     "contact_losses": w["contact_losses"].max(axis=1),
                     "stop": [next((STOP_NAMES.get(int(x), "incomplete") for x in row
-                                   if x != STOP_NONE), "completed") for row in stops]})
+                                   if x != GO), "completed") for row in stops]})
                 done_sets += m
         except KeyboardInterrupt:
             interrupted = True

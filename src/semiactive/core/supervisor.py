@@ -2,13 +2,21 @@
 
 Pure code: it takes numbers (a :class:`Measurement` and a candidate command) and returns a
 verdict. A verdict with a ``stop_reason`` ends the trial; the caller then sends
-``speedStop`` before anything else. Stop reasons are the names in ``docs/interfaces.md``.
+``speedStop`` before anything else. Stop reasons are the names in ``docs/interfaces.md``; in
+arrays they travel as codes (:data:`CODE`, :data:`REASON`).
+
+The limits on a measurement (:func:`limits_code`) and the clamp of a command
+(:func:`clamp_speed`) are elementwise: one trial's cycle and the batch simulator's run them
+(:mod:`semiactive.core.cycle`); :class:`Supervisor` adds what only a live trial has (the
+robot's state, the clock, the sensor's timing and validity runs).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+from semiactive.core.elementwise import SCALAR, Elementwise
 
 # Stop reasons (docs/interfaces.md); 'internal_error' is ours: a non-finite command.
 COMPLETED = "completed"
@@ -22,6 +30,16 @@ PROTECTIVE_STOP = "protective_stop"
 INTERRUPTED = "interrupted"
 OVERRUN = "overrun"
 INTERNAL_ERROR = "internal_error"
+
+#: stop reasons by code (0: no stop), so that a reason fits in an integer array
+REASON: tuple[str | None, ...] = (None, FORCE_LIMIT, SPEED_LIMIT, WORKSPACE, SENSOR_INVALID,
+                                  INTERNAL_ERROR, COMPLETED, SENSOR_STALE, ROBOT_DISCONNECTED,
+                                  PROTECTIVE_STOP, INTERRUPTED, OVERRUN)
+#: the code of each stop reason
+CODE: dict[str, int] = {r: i for i, r in enumerate(REASON) if r is not None}
+GO = 0
+FORCE, SPEED, WORKSPACE_CODE, SENSOR, INTERNAL, DONE = (CODE[r] for r in (
+    FORCE_LIMIT, SPEED_LIMIT, WORKSPACE, SENSOR_INVALID, INTERNAL_ERROR, COMPLETED))
 
 #: shortest sensor silence that counts as stale [s]
 STALE_FLOOR = 0.015
@@ -96,6 +114,27 @@ class Limits:
                    period, stale)
 
 
+def limits_code(force, force_ok, s, surface, lim: Limits, xp: Elementwise = SCALAR):
+    """The limits on one measurement, elementwise: FORCE for a valid force [N] beyond
+    ``max_force``, the WORKSPACE code for a travel ``s`` [m] beyond ``max_travel`` or a
+    penetration ``s - surface`` beyond ``max_penetration`` (no surface yet: NaN), else GO."""
+    w = xp.where
+    bad_w = (s > lim.max_travel) | (s < -lim.max_travel) | (s - surface > lim.max_penetration)
+    return w(force_ok & (abs(force) > lim.max_force), FORCE, w(bad_w, WORKSPACE_CODE, GO))
+
+
+def clamp_speed(v, run, lim: Limits, xp: Elementwise = SCALAR):
+    """The clamp of a commanded axis speed ``v`` [m/s], elementwise: ``(speed, run, code)``
+    with the speed clipped to ``max_speed``, ``run`` the clamped cycles in a row, SPEED once
+    it reaches ``speed_clamp_cycles``, INTERNAL (and 0 m/s) for a non-finite speed."""
+    w = xp.where
+    finite = xp.isfinite(v)
+    vf = w(finite, v, 0.0)
+    run = w(abs(vf) > lim.max_speed, run + 1, 0)
+    code = w(finite, w(run >= lim.speed_clamp_cycles, SPEED, GO), INTERNAL)
+    return xp.clip(vf, -lim.max_speed, lim.max_speed), run, code
+
+
 class Supervisor:
     """Checks measurements, clamps commands, counts persistent conditions."""
 
@@ -115,6 +154,14 @@ class Supervisor:
     def check(self, m: Measurement, surface_s: float | None) -> str | None:
         """Stop reason for this measurement, or None. ``surface_s``: detected surface travel
         [m] (None before first contact)."""
+        return self.check_live(m) or REASON[limits_code(
+            m.force, m.force_valid and math.isfinite(m.force) and math.isfinite(m.force_t),
+            m.s, math.nan if surface_s is None else surface_s, self.limits)]
+
+    def check_live(self, m: Measurement) -> str | None:
+        """What only a live trial can fail: the robot's state (protective stop, lost), the
+        clock, the sensor's validity runs and its timing (stale). The limits on the
+        measurement are :func:`limits_code` (:meth:`check` adds them)."""
         lim = self.limits
         if m.protective_stop:
             return PROTECTIVE_STOP
@@ -147,27 +194,13 @@ class Supervisor:
                 return SENSOR_STALE
         elif m.t - self._last_new_t > lim.stale_time + 1e-9:
             return SENSOR_STALE
-        if valid and abs(m.force) > lim.max_force:
-            return FORCE_LIMIT
-        if m.s > lim.max_travel or m.s < -lim.max_travel:
-            return WORKSPACE
-        if surface_s is not None and m.s - surface_s > lim.max_penetration:
-            return WORKSPACE
         return None
 
     def clamp(self, v: float) -> tuple[float, str | None]:
-        """Clamp a commanded axis speed [m/s]; returns (speed, stop reason or None)."""
-        if not math.isfinite(v):
-            return 0.0, INTERNAL_ERROR
-        lim = self.limits.max_speed
-        if abs(v) > lim:
-            self._clamp_run += 1
-            v = math.copysign(lim, v)
-            if self._clamp_run >= self.limits.speed_clamp_cycles:
-                return v, SPEED_LIMIT
-        else:
-            self._clamp_run = 0
-        return v, None
+        """Clamp a commanded axis speed [m/s] (:func:`clamp_speed`); returns (speed, stop
+        reason or None)."""
+        v, self._clamp_run, code = clamp_speed(v, self._clamp_run, self.limits)
+        return v, REASON[code]
 
     def clamp_tangential(self, w) -> tuple[tuple[float, float, float], str | None]:
         """Clamp a slide's tangential TCP speed (3,) [m/s] to ``max_speed`` in norm (direction

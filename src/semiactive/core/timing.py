@@ -16,6 +16,8 @@ from __future__ import annotations
 import math
 from collections import deque
 
+import numpy as np
+
 
 class RemoteClock:
     """window: how far back [s, local time] the minimum reaches."""
@@ -69,14 +71,19 @@ class TimeAligner:
         return len(self._t)
 
     def push(self, t: float, x: float, xdot: float) -> bool:
-        """Store one robot sample; False (ignored) if non-finite or not after the last."""
-        if not (math.isfinite(t) and math.isfinite(x) and math.isfinite(xdot)):
+        """Store one robot sample; False (ignored) if non-finite or not after the last.
+        ``x`` and ``xdot`` may be numpy arrays of one shape (many robots sampled at the same
+        instants, the batch simulator): they are then interpolated elementwise."""
+        if isinstance(x, np.ndarray):
+            if not (math.isfinite(t) and np.isfinite(x).all() and np.isfinite(xdot).all()):
+                return False
+        elif not (math.isfinite(t) and math.isfinite(x) and math.isfinite(xdot)):
             return False
         if self._t and t <= self._t[-1]:
             return False
         self._t.append(float(t))
-        self._x.append(float(x))
-        self._v.append(float(xdot))
+        self._x.append(x if isinstance(x, np.ndarray) else float(x))
+        self._v.append(xdot if isinstance(xdot, np.ndarray) else float(xdot))
         if len(self._t) > self.capacity:
             del self._t[0], self._x[0], self._v[0]
         return True

@@ -8,7 +8,7 @@ import math
 
 from semiactive.estimation.estimate import Estimate
 
-__all__ = ["safe_x_fd", "secant_stiffness_hc"]
+__all__ = ["safe_x_fd", "secant_stiffness_hc", "set_point"]
 
 
 def _finite_pos(v: object) -> bool:
@@ -63,6 +63,15 @@ def safe_x_fd(
         return x_fd if math.isfinite(x_fd) and x_fd >= 0.0 else 0.0
     except (TypeError, ValueError, AttributeError, ZeroDivisionError, OverflowError):
         return 0.0
+
+
+def set_point(estimate: Estimate, force_setpoint: float, k_prior: float, k_min: float,
+              k_max: float) -> float:
+    """The controller's ``x_fd`` [m] for an estimate: ``max(0, x0 + safe_x_fd(...))`` with the
+    estimate's surface offset ``x0`` [m] once it is trusted and finite (else 0): the
+    controller aims at ``x0_hat + F_d / k_hat``."""
+    x0 = estimate.x0 if estimate.trusted and math.isfinite(estimate.x0) else 0.0
+    return max(0.0, x0 + safe_x_fd(estimate, force_setpoint, k_prior, k_min, k_max))
 
 
 def secant_stiffness_hc(k: float, n: float, force: float) -> float:

@@ -162,7 +162,7 @@ def run_loop(cfg, robot: RobotPort, sensor: SensorPort, clock: Clock, rec: RowSi
 
     out_tcp_offset = [0.0]
     try:
-        reason = _zero(cfg, robot, sensor, clock, rec, meter, rclock, estimator, interrupts,
+        reason = tare(cfg, robot, sensor, clock, rec, meter, rclock, estimator, interrupts,
                        out, heartbeat, out_tcp_offset)
         if on_start is not None:
             on_start(out)
@@ -284,7 +284,7 @@ def run_loop(cfg, robot: RobotPort, sensor: SensorPort, clock: Clock, rec: RowSi
     return out
 
 
-def _zero(cfg, robot, sensor, clock, rec, meter, rclock, estimator, interrupts,
+def tare(cfg, robot, sensor, clock, rec, meter, rclock, estimator, interrupts,
           out: LoopOutcome, heartbeat, tcp_offset: list[float]) -> str | None:
     """Phase 0: ``sensor.bias_samples`` distinct valid samples with the robot still are
     tared (:func:`~semiactive.core.tare.phase0`: bias, noise, drift); the bias is subtracted

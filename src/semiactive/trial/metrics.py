@@ -33,16 +33,67 @@ def percentiles(values, qs=(50, 99)) -> list[float | None]:
     return [float(np.percentile(arr, q)) for q in qs]
 
 
-def settling_time(t: np.ndarray, force: np.ndarray, force_setpoint: float) -> float | None:
-    """Time [s] from ``t[0]`` until the force last re-enters the +/-5 % band for good
-    (None if it is outside the band at the end)."""
-    outside = np.abs(force - force_setpoint) > BAND * force_setpoint
-    if outside[-1]:
-        return None
-    last_out = np.nonzero(outside)[0]
-    if last_out.size == 0:
-        return 0.0
-    return float(t[last_out[-1] + 1] - t[0])
+#: the window [s] at the end of the hold whose force gives ``final_force_N``
+FINAL_WINDOW = 0.5
+#: the window [s] at the end of the hold for the ripple and the late figures of ``check``
+LATE_WINDOW = 1.0
+
+
+def hold_metrics(t: np.ndarray, force: np.ndarray, phase: np.ndarray, in_contact: np.ndarray,
+                 force_setpoint: float, t_origin: float) -> dict[str, np.ndarray]:
+    """The impact and hold figures of one trial's rows (1-D columns) or of many trials
+    sampled at the same instants (``t`` (T,), the others (T, N); a trial's rows after it
+    ended carry any phase but 2 and 5). The hold is the contact phase (phase 2).
+
+    Per trial: has_hold; contact_time_s (first hold row, from ``t_origin`` [s]);
+    peak_force_N (the hold's, and a stop row's: a force spike that stopped the trial is the
+    peak; -inf without a hold); overshoot_pct (over F_d, >= 0; inf without a hold);
+    settling_time_s (from first contact until the force last re-entered the +/-5 % band for
+    good; inf when outside at the end); contact_losses (in contact on one hold row, not on the
+    next); final_force_N (mean over the last :data:`FINAL_WINDOW` s of the hold);
+    ripple_N (peak to peak over its last :data:`LATE_WINDOW` s); late_losses and late_outside
+    (contact losses in that window; the force outside the band in it); hold_s (first to last
+    hold row [s])."""
+    one = force.ndim == 1
+    F = force[:, None] if one else force
+    ph = phase[:, None] if one else phase
+    c = (in_contact[:, None] if one else in_contact) > 0.5
+    hold = ph == PHASE_CONTACT
+    has = hold.any(axis=0)
+    rows = np.arange(t.size)[:, None]
+    i0 = np.argmax(hold, axis=0)
+    i1 = t.size - 1 - np.argmax(hold[::-1], axis=0)
+    t_c, t_end = t[i0], t[i1]
+    finite = np.isfinite(F)
+    peak = np.max(np.where(hold & finite, F, -np.inf), axis=0)
+    stop_rows = (ph == PHASE_STOPPED) & finite
+    peak = np.where(has, np.maximum(peak, np.max(np.where(stop_rows, F, -np.inf), axis=0)),
+                    -np.inf)
+    with np.errstate(invalid="ignore"):
+        outside = np.abs(F - force_setpoint) > BAND * force_setpoint
+    out_hold = hold & outside
+    last_out = np.max(np.where(out_hold, rows, -1), axis=0)
+    after = t[np.minimum(last_out + 1, t.size - 1)]
+    settle = np.where(last_out < 0, 0.0, after - t_c)
+    settle = np.where(out_hold[i1, np.arange(F.shape[1])] | ~has, np.inf, settle)
+    drop = hold[:-1] & hold[1:] & c[:-1] & ~c[1:]
+    final = hold & (t[:, None] >= t_end - FINAL_WINDOW) & finite
+    late = hold & (t[:, None] >= t_end - LATE_WINDOW)
+    late_f = late & finite
+    with np.errstate(invalid="ignore", divide="ignore"):
+        final_force = np.where(final, F, 0.0).sum(axis=0) / final.sum(axis=0)
+    out = {"has_hold": has, "contact_time_s": np.where(has, t_c - t_origin, np.nan),
+           "peak_force_N": peak,
+           "overshoot_pct": np.where(has, np.maximum(0.0, (peak - force_setpoint)
+                                                     / force_setpoint * 100.0), np.inf),
+           "settling_time_s": settle, "contact_losses": drop.sum(axis=0),
+           "final_force_N": np.where(has, final_force, np.nan),
+           "ripple_N": np.where(has, np.max(np.where(late_f, F, -np.inf), axis=0)
+                                - np.min(np.where(late_f, F, np.inf), axis=0), np.nan),
+           "late_losses": (drop & late[1:]).sum(axis=0),
+           "late_outside": (late & outside).any(axis=0),
+           "hold_s": np.where(has, t_end - t_c, 0.0)}
+    return {k: v[0] for k, v in out.items()} if one else out
 
 
 def trial_metrics(cols: dict[str, np.ndarray], force_setpoint: float) -> dict:
@@ -50,39 +101,27 @@ def trial_metrics(cols: dict[str, np.ndarray], force_setpoint: float) -> dict:
     final_force_N, force_ripple_N (peak to peak in the last second of the hold), k_e_estimate,
     b_e_estimate, samples; and the :data:`SLIDE_METRICS`: duration, path length covered,
     normal-force error RMS and max against F_d [N], contact losses, and the path error RMS and
-    max [m], over the slide phase."""
+    max [m], over the slide phase. The hold figures are :func:`hold_metrics`'."""
     t = cols["timestamp"]
-    force = cols["F"]
-    phase = cols["phase"]
-    contact = cols["in_contact"] > 0.5
     out: dict = {"contact_time_s": None, "peak_force_N": None, "overshoot_pct": None,
                  "settling_time_s": None, "contact_losses": 0, "final_force_N": None,
                  "force_ripple_N": None,
                  "k_e_estimate": None, "b_e_estimate": None, "samples": int(t.size)}
     out.update(slide_metrics(cols, force_setpoint))
-    hold = phase == PHASE_CONTACT
+    hold = cols["phase"] == PHASE_CONTACT
     if not hold.any():
         return out
-    i0 = int(np.argmax(hold))
-    t_c = float(t[i0])
-    out["contact_time_s"] = t_c - float(t[0])
+    h = hold_metrics(t, cols["F"], cols["phase"], cols["in_contact"], force_setpoint,
+                     float(t[0]))
+    out["contact_time_s"] = float(h["contact_time_s"])
+    out["peak_force_N"] = float(h["peak_force_N"])
+    out["overshoot_pct"] = float(h["overshoot_pct"])
+    st = float(h["settling_time_s"])
+    out["settling_time_s"] = st if math.isfinite(st) else None
+    out["contact_losses"] = int(h["contact_losses"])
+    out["final_force_N"] = float(h["final_force_N"])
+    out["force_ripple_N"] = float(h["ripple_N"])
     idx = np.nonzero(hold)[0]
-    f = force[idx]
-    th = t[idx]
-    peak = float(np.nanmax(f))
-    # the row a stop is recorded on counts: a force spike that stopped the trial is the peak
-    stop_f = force[(phase == PHASE_STOPPED) & np.isfinite(force)]
-    if stop_f.size:
-        peak = max(peak, float(stop_f.max()))
-    out["peak_force_N"] = peak
-    out["overshoot_pct"] = max(0.0, (peak - force_setpoint) / force_setpoint * 100.0)
-    out["settling_time_s"] = settling_time(th, f, force_setpoint)
-    c = contact[idx]
-    out["contact_losses"] = int(np.sum(c[:-1] & ~c[1:]))
-    last = th >= th[-1] - 0.5
-    out["final_force_N"] = float(np.nanmean(f[last]))
-    last_s = th >= th[-1] - 1.0
-    out["force_ripple_N"] = float(np.nanmax(f[last_s]) - np.nanmin(f[last_s]))
     k = cols["k_hat"][idx]
     b = cols["b_hat"][idx]
     out["k_e_estimate"] = float(k[-1]) if math.isfinite(k[-1]) else None

@@ -35,12 +35,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from semiactive.config import Config
-from semiactive.core.pipeline import build_estimator
+from semiactive.estimation.build import build_estimator
+from semiactive.models.cell import contact_axis, work_cell
 from semiactive.models.environment import make_contact_model
 from semiactive.models.robot import START_POSITION as MODEL_START
-from semiactive.models.robot import ForceDrivenMass, SpeedLRobot, WorkCell, start_pose_above
+from semiactive.models.robot import ForceDrivenMass
 from semiactive.models.sensor import SensorErrors, SimForceSensor, measurement_delay
-from semiactive.models.surface import Friction, make_surface
 from semiactive.trial.loop import ListSink, LoopOutcome, run_loop
 from semiactive.trial.recorder import COLUMNS
 from semiactive.worlds.optoforce.codec import ForceSample
@@ -79,11 +79,14 @@ class SimResult:
         return {name: arr[:, i] for i, name in enumerate(COLUMNS)}
 
 
-def truth_stiffness(cfg: Config) -> float:
-    """The stiffness ``x_fd`` needs at the set point: the secant stiffness at ``F_d``."""
-    env = make_contact_model(cfg.environment.model, cfg.environment.stiffness,
-                             cfg.environment.damping, cfg.environment.exponent)
-    return env.secant_stiffness(cfg.controller.force_setpoint)
+def truth_stiffness(cfg: Config, stiffness: float | None = None) -> float:
+    """The stiffness ``x_fd`` needs at the set point: the secant stiffness [N/m] at ``F_d`` of
+    the configured wall model (with ``stiffness``, ``environment.stiffness`` units, instead
+    of the configured one)."""
+    env = cfg.environment
+    k = env.stiffness if stiffness is None else stiffness
+    return make_contact_model(env.model, k, env.damping, env.exponent).secant_stiffness(
+        cfg.controller.force_setpoint)
 
 
 def sim_force_delay(cfg: Config) -> float:
@@ -97,25 +100,40 @@ class SimWorld:
 
     ``rng`` draws the robot tick phase, the sensor phase and the noise seeds;
     ``sensor_phase`` [s, in [0, 1/sensor rate)] and ``tick_phase`` [s, in [0, tick)] replace the
-    drawn phases (the twin test sets them to what a run over the wire had)."""
+    drawn phases (the twin test sets them to what a run over the wire had).
+
+    Many trials at once (the batch simulator): ``stiffness`` (N,) gives N robots in front of N
+    walls, ticked together, with one command transport ``delay`` [s] each (default
+    ``robot.transport_delay``); they share the start pose, the tick and sensor phases and one
+    noise sequence (one force-noise draw per sample, one position-noise draw per read), so
+    each sees what a one-trial world of the same seed would. States and samples then carry
+    (6, N) arrays; a sample whose force is the same for every robot (before any touches)
+    carries plain floats. A flat frictionless wall and the speedl plant only."""
 
     def __init__(self, cfg: Config, rng: np.random.Generator, sensor_phase: float | None = None,
-                 tick_phase: float | None = None) -> None:
+                 tick_phase: float | None = None, stiffness: np.ndarray | None = None,
+                 delay: np.ndarray | None = None) -> None:
         self.cfg = cfg
         env = cfg.environment
-        self.contact = make_contact_model(env.model, env.stiffness, env.damping, env.exponent)
+        self.n = None if stiffness is None else int(np.size(stiffness))
+        self._stiffness = stiffness
+        self.contact = make_contact_model(env.model, env.stiffness if stiffness is None
+                                          else stiffness, env.damping, env.exponent)
         sc = cfg.sensor
         drawn = float(rng.uniform(0.0, 1.0 / sc.rate_hz))
-        axis = np.asarray(cfg.robot.axis, dtype=float)
-        self.axis = axis / np.linalg.norm(axis)
+        self.axis = contact_axis(cfg)
         # a surface that pushes back off the axis (tilted, curved, friction) is sensed as a
         # force vector, base frame; a flat frictionless wall as the force along the axis
         self.vector = env.shape != "plane" or env.normal is not None \
             or env.friction > 0.0 or env.viscous_friction > 0.0
+        if self.n is not None and (self.vector or cfg.simulation.plant != "speedl"):
+            raise ValueError("many trials at once: a flat frictionless wall and the speedl "
+                             "plant only")
         self.sensor = SimForceSensor(sc.rate_hz, SensorErrors.from_config(cfg), sc.lowpass_hz,
                                      sc.latency,
                                      phase=drawn if sensor_phase is None else sensor_phase,
                                      seed=int(rng.integers(2**31)),
+                                     shared_noise=self.n is not None,
                                      direction=-self.axis if self.vector else None)
         self._tick_phase = tick_phase
         self._rng = rng
@@ -123,6 +141,7 @@ class SimWorld:
         self._axis_l = self.axis.tolist()
         # sensor frame = R^T base frame
         self._rot_t = np.asarray(cfg.sensor.rotation, dtype=float).T
+        self.delay = cfg.robot.transport_delay if delay is None else delay
         self.t = 0.0
         self._sample_for: int | None = None
         self._sample: ForceSample | None = None
@@ -136,18 +155,13 @@ class SimWorld:
     def _init_speedl(self) -> None:
         cfg = self.cfg
         self.tick = cfg.robot_period()
-        surface_point = START_POSITION + cfg.robot.start_distance * self.axis
-        self.robot = SpeedLRobot(pose=start_pose_above(self.axis, surface_point,
-                                                       cfg.robot.start_distance).tolist())
-        env = cfg.environment
-        self.cell = WorkCell(self.robot, self.contact, self.axis, surface_point,
-                             make_surface(env, self.axis, surface_point),
-                             Friction(env.friction, env.viscous_friction))
+        self.cell = work_cell(cfg, self._stiffness)
+        self.robot = self.cell.robot
         self.t_tick = float(self._rng.uniform(-self.tick, 0.0))  # robot tick phase
         if self._tick_phase is not None:
             self.t_tick = self._tick_phase - self.tick
-        self.sensor.observe(self.t_tick - self.sensor.period,
-                            np.zeros(3) if self.vector else 0.0)
+        zero = np.zeros(3) if self.vector else (0.0 if self.n is None else np.zeros(self.n))
+        self.sensor.observe(self.t_tick - self.sensor.period, zero)
         self._pending: list[tuple[float, np.ndarray | None]] = []  # (arrival, twist | stop)
         self._controller_tick()
         self.truth = {"plant": "speedl", "surface_s": cfg.robot.start_distance}
@@ -163,7 +177,10 @@ class SimWorld:
         self.truth = {"plant": "paper", "surface_s": -self.x_start}
 
     def _publish(self) -> None:
-        self._pub = (self.t_tick, self.robot.pose.tolist(), self.robot.speed.tolist())
+        if self.n is None:
+            self._pub = (self.t_tick, self.robot.pose.tolist(), self.robot.speed.tolist())
+        else:
+            self._pub = (self.t_tick, self.robot.pose.copy(), self.robot.speed.copy())
 
     def _controller_tick(self) -> None:
         """One controller cycle at ``t_tick``: the state measured now is published, the
@@ -172,12 +189,21 @@ class SimWorld:
         self.sensor.observe(self.t_tick, self.cell.wrench_base()[:3] if self.vector
                             else self.cell.contact_force())
         self._publish()
-        while self._pending and self._pending[0][0] <= self.t_tick:
-            _, v = self._pending.pop(0)
-            if v is None:
-                self.robot.stop(self.cfg.robot.stop_deceleration)
-            else:
-                self.robot.speed_l(v, self.cfg.robot.acceleration)
+        if self.n is None:
+            while self._pending and self._pending[0][0] <= self.t_tick:
+                _, v = self._pending.pop(0)
+                if v is None:
+                    self.robot.stop(self.cfg.robot.stop_deceleration)
+                else:
+                    self.robot.speed_l(v, self.cfg.robot.acceleration)
+        elif self._pending:
+            # one delay per robot: each follows the newest command that reached it
+            target = self.robot.target
+            for arrival, v in self._pending:
+                target = np.where(arrival <= self.t_tick, v, target)
+            while self._pending and np.max(self._pending[0][0]) <= self.t_tick:
+                self._pending.pop(0)
+            self.robot.speed_l(target, self.cfg.robot.acceleration)
         self.cell.tick(self.tick)
 
     def _advance_speedl(self, t: float) -> None:
@@ -218,23 +244,28 @@ class SimWorld:
         t_tick, pose, speed = self._pub
         if self._pos_noise:
             n = float(self._rng.normal(0.0, self._pos_noise))
-            pose = [p + n * c for p, c in zip(pose[:3], self._axis_l)] + pose[3:]
+            if self.n is None:
+                pose = [p + n * c for p, c in zip(pose[:3], self._axis_l)] + pose[3:]
+            else:
+                pose = pose.copy()
+                pose[:3] += n * self.axis[:, None]
         return SimState(self.t, CONTROLLER_UPTIME + t_tick, pose, speed)
 
-    def send(self, twist, f_c: float) -> bool:
+    def send(self, twist, f_c: float = 0.0) -> bool:
         if self.paper:
             self._f_c = f_c
         else:
-            self._pending.append((self.t + self.cfg.robot.transport_delay,
-                                  np.asarray(twist, dtype=float)))
+            self._pending.append((self.t + self.delay, np.asarray(twist, dtype=float)))
         return True
 
     def speed_stop(self) -> bool:
         if self.paper:
             self._f_c = 0.0
             self.plant.v = 0.0
-        else:
-            self._pending.append((self.t + self.cfg.robot.transport_delay, None))
+        elif self.n is None:
+            self._pending.append((self.t + self.delay, None))
+        else:  # one acceleration for all robots: a stop of some would change the others'
+            raise NotImplementedError("speedStop of many simulated robots at once")
         return True
 
     def kick(self) -> bool:
@@ -259,10 +290,21 @@ class SimWorld:
             return None
         if r.counter != self._sample_for:
             self._sample_for = r.counter
+            force = r.force
+            if self.n is not None and np.all(force == force.flat[0]):
+                force = float(force.flat[0])  # every robot feels the same (none touches)
             # the surface pushes the tool back
-            f = self._rot_t @ (r.force if self.vector else -r.force * self.axis)
-            self._sample = ForceSample(r.t_received, (float(f[0]), float(f[1]), float(f[2]),
-                                                      0.0, 0.0, 0.0), True, r.counter,
+            if self.vector:
+                f = self._rot_t @ force
+            elif np.ndim(force):
+                f = self._rot_t @ np.multiply.outer(-self.axis, force)
+            else:
+                f = self._rot_t @ (-force * self.axis)
+            if np.ndim(force):
+                wrench = (f[0], f[1], f[2], 0.0, 0.0, 0.0)
+            else:
+                wrench = (float(f[0]), float(f[1]), float(f[2]), 0.0, 0.0, 0.0)
+            self._sample = ForceSample(r.t_received, wrench, True, r.counter,
                                        r.t_received)  # t_arrival: when it was received
         return self._sample
 

@@ -27,7 +27,7 @@ from pathlib import Path
 
 from semiactive.config import Config, format_limits, limits_in_force
 from semiactive.core.control import imposed_limits
-from semiactive.core.pipeline import build_estimator
+from semiactive.estimation.build import build_estimator
 from semiactive.models.sensor import filter_code_for, measurement_delay
 from semiactive.trial.console import LiveStatus, native_output_to
 from semiactive.trial.folder import (

@@ -1,0 +1,40 @@
+"""The estimator a configuration names (``learning.method``, ``learning.variant``)."""
+
+from __future__ import annotations
+
+from semiactive.estimation.estimators import (
+    FixedEstimator,
+    LbfgsEstimator,
+    PaperLbfgsEstimator,
+    RlsEstimator,
+)
+
+__all__ = ["build_estimator"]
+
+
+def build_estimator(cfg, truth_stiffness: float | None = None):
+    """The estimator named by ``cfg.learning.method`` (and ``learning.variant`` for lbfgs).
+
+    ``known`` uses ``truth_stiffness`` [N/m] (the environment truth; the simulator and the
+    mock pass it, a real trial cannot); ``fixed`` uses ``learning.stiffness`` (or ``z0[0]``);
+    ``none`` uses ``z0[0]``.
+    """
+    lc = cfg.learning
+    if lc.method == "lbfgs" and lc.variant == "paper":
+        return PaperLbfgsEstimator(z0=tuple(lc.z0), delta1=lc.delta1, delta2=lc.delta2,
+                                   epsilon=lc.epsilon, memory=lc.memory,
+                                   max_iterations=lc.max_iterations)
+    if lc.method == "lbfgs":
+        return LbfgsEstimator(z0=tuple(lc.z0), delta1=lc.delta1, delta2=lc.delta2,
+                              epsilon=lc.epsilon, window=lc.window, memory=lc.memory,
+                              max_iterations=lc.max_iterations, offset=lc.offset)
+    if lc.method == "rls":
+        return RlsEstimator(z0=tuple(lc.z0), forgetting=lc.forgetting, offset=lc.offset)
+    if lc.method == "known":
+        if truth_stiffness is None:
+            raise ValueError("learning.method 'known' needs the environment truth "
+                             "(simulation or mock only)")
+        return FixedEstimator(truth_stiffness, 0.0)
+    if lc.method == "fixed":
+        return FixedEstimator(lc.stiffness if lc.stiffness is not None else lc.z0[0], 0.0)
+    return FixedEstimator(lc.z0[0], lc.z0[1])
