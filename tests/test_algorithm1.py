@@ -11,7 +11,7 @@ import pytest
 from semiactive.config import ConfigError, from_dict
 from semiactive.core.pipeline import ContactPipeline
 from semiactive.estimation.build import build_estimator
-from semiactive.estimation.estimators import LbfgsEstimator, safe_x_fd
+from semiactive.estimation.estimators import WindowedEstimator, safe_x_fd
 from semiactive.estimation.optimiser import lbfgs_minimize, weak_wolfe_line_search
 from semiactive.estimation.paper import PaperLbfgsEstimator, sample_cost
 
@@ -128,7 +128,7 @@ def test_epsilon_acts_on_the_raw_gradient():
         assert est.last.converged
         g = sample_cost(x, 0.0, z0[0] * x + r)((e.k, e.b))[1]
         assert math.hypot(*g) < 0.1
-        assert LbfgsEstimator(z0=z0, epsilon=0.1).update(x, 0.0, z0[0] * x + r).k != z0[0]
+        assert WindowedEstimator(z0=z0).update(x, 0.0, z0[0] * x + r).k != z0[0]
 
 
 def test_carrying_the_memory_across_samples_also_descends():
@@ -161,7 +161,7 @@ def test_variant_paper_builds_algorithm1_and_feeds_x_fd_from_the_first_sample():
     cfg = _cfg(variant="paper", offset=False, epsilon=1e-3)
     est = build_estimator(cfg)
     assert isinstance(est, PaperLbfgsEstimator)
-    assert isinstance(build_estimator(_cfg()), LbfgsEstimator)
+    assert isinstance(build_estimator(_cfg()), WindowedEstimator)
     e = est.update(0.02, 0.0, 10.0)
     assert e.trusted and e.k == pytest.approx(500.0, rel=1e-3)
     assert safe_x_fd(e, 10.0, 50.0, 1.0, 1e7) == pytest.approx(0.02, rel=1e-3)

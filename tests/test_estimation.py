@@ -15,9 +15,9 @@ from semiactive.estimation.estimators import (
     BatchLeastSquares,
     Estimate,
     FixedEstimator,
-    LbfgsEstimator,
     PaperLbfgsEstimator,
     RlsEstimator,
+    WindowedEstimator,
     lbfgs_direction,
     lbfgs_minimize,
     safe_x_fd,
@@ -57,7 +57,7 @@ def impact(M, k, b, v0, fs=100.0, phase=0.5, push=0.0, duration=1.0, x_offset=0.
 
 
 def lbfgs(**kw):
-    return lambda: LbfgsEstimator((1000.0, 0.0), **kw)
+    return lambda: WindowedEstimator((1000.0, 0.0), **kw)
 
 
 def feed(est, samples):
@@ -76,10 +76,9 @@ def crlb(samples, sigma, offset=False):
 # ---------------------------------------------------------------- noise-free convergence
 
 NOISE_FREE = [
-    ("lbfgs_window0", lbfgs(epsilon=1e-6)),
-    ("lbfgs_window2", lbfgs(epsilon=1e-6, window=2)),
-    ("lbfgs_window5", lbfgs(epsilon=1e-6, window=5)),
-    ("lbfgs_window0_nomemory", lbfgs(epsilon=1e-6, keep_memory=False)),
+    ("lbfgs_window0", lbfgs()),
+    ("lbfgs_window2", lbfgs(window=2)),
+    ("lbfgs_window5", lbfgs(window=5)),
     ("rls", lambda: RlsEstimator((1000.0, 0.0))),
 ]
 
@@ -99,7 +98,7 @@ def test_noise_free_impact_within_three_samples(name, make, wall, phase):
 def test_window1_single_sample_cost_does_not_identify_b():
     """window=1 minimises one residual: after 3 samples it has not found b (a line of minima)."""
     samples = impact(**STIFF, fs=100.0, phase=0.5)
-    e = feed(LbfgsEstimator((1000.0, 0.0), epsilon=1e-6, window=1), samples[:3])
+    e = feed(WindowedEstimator((1000.0, 0.0), window=1), samples[:3])
     assert abs(e.b - STIFF["b"]) > 0.05 * STIFF["b"]
     assert not e.trusted
 
@@ -108,7 +107,6 @@ def test_window1_single_sample_cost_does_not_identify_b():
 
 NOISY = [
     ("lbfgs_window0", lbfgs()),
-    ("lbfgs_window0_nomemory", lbfgs(keep_memory=False)),
     ("rls", lambda: RlsEstimator((1000.0, 0.0))),
     ("batch", BatchLeastSquares),
 ]
@@ -146,7 +144,7 @@ def test_window1_misses_the_crlb():
     for seed in range(8):
         rng = random.Random(seed)
         data = [(x, v, f + rng.gauss(0.0, 0.5)) for x, v, f in exact]
-        errs.append(abs(feed(LbfgsEstimator(window=1), data).k - BALLOON["k"]))
+        errs.append(abs(feed(WindowedEstimator(window=1), data).k - BALLOON["k"]))
     assert max(errs) > 4.0 * std_k
 
 
@@ -332,7 +330,7 @@ def test_two_loop_without_pairs_is_scaled_steepest_descent():
 @pytest.mark.parametrize(
     "make",
     [
-        lambda: LbfgsEstimator((50.0, 0.0), epsilon=1e-7, offset=True),
+        lambda: WindowedEstimator((50.0, 0.0), offset=True),
         lambda: RlsEstimator((50.0, 0.0), offset=True),
         lambda: BatchLeastSquares(offset=True),
     ],
@@ -344,7 +342,7 @@ def test_offset_recovers_surface_position(make):
     e = feed(make(), data)
     assert e.k == pytest.approx(BALLOON["k"], rel=5e-3)
     assert abs(e.x0 - x0) <= 1e-5
-    biased = feed(LbfgsEstimator((50.0, 0.0), epsilon=1e-7), data)
+    biased = feed(WindowedEstimator((50.0, 0.0)), data)
     assert abs(biased.k / BALLOON["k"] - 1.0) > 0.01  # offset=False shows the bias
     assert biased.x0 == 0.0
 
@@ -386,7 +384,7 @@ def test_steady_contact_does_not_move_b(name, make, xdot_noise):
     "make",
     [
         lambda: RlsEstimator((1000.0, 0.0), forgetting=0.98, gate_xdot=0.0),
-        lambda: LbfgsEstimator((1000.0, 0.0), window=20, gate_xdot=0.0, gate_fraction=0.0),
+        lambda: WindowedEstimator((1000.0, 0.0), window=20, gate_xdot=0.0, gate_fraction=0.0),
     ],
     ids=["rls", "lbfgs_window20"],
 )
@@ -415,9 +413,7 @@ def test_window_matches_batch_least_squares_on_last_samples():
         (x, v, f + rng.gauss(0.0, 0.05))
         for x, v, f in impact(**STIFF, fs=1000.0, phase=0.2, push=10.0, duration=0.3)
     ]
-    est = LbfgsEstimator(
-        (1000.0, 0.0), epsilon=1e-9, window=17, gate_xdot=0.0, gate_fraction=0.0, max_iterations=50
-    )
+    est = WindowedEstimator((1000.0, 0.0), window=17, gate_xdot=0.0, gate_fraction=0.0)
     for i, s in enumerate(data):
         e = est.update(*s)
         if i >= 17 and i % 7 == 0:
@@ -431,7 +427,7 @@ def test_window_matches_batch_least_squares_on_last_samples():
 
 def test_trust_rule():
     data = impact(**STIFF, fs=1000.0, phase=0.5)
-    for est in (LbfgsEstimator(), RlsEstimator(), BatchLeastSquares()):
+    for est in (WindowedEstimator(), RlsEstimator(), BatchLeastSquares()):
         e = est.update(*data[0])
         assert not e.trusted
         e = feed(est, data[1:10])
@@ -439,7 +435,7 @@ def test_trust_rule():
         est.reset()
         assert not est.estimate.trusted and est.estimate.samples == 0
     # one sample per cost bounds nothing
-    assert not feed(LbfgsEstimator(window=1), data).trusted
+    assert not feed(WindowedEstimator(window=1), data).trusted
     # heavy noise, few samples: the 95 % half-width of k exceeds 5 %
     rng = random.Random(0)
     few = [(x, v, f + rng.gauss(0, 20.0)) for x, v, f in impact(**BALLOON, fs=100.0)[:6]]
@@ -457,10 +453,10 @@ def test_fixed_estimator():
 
 def make_all():
     return [
-        LbfgsEstimator(),
-        LbfgsEstimator(window=3),
-        LbfgsEstimator(window=1),
-        LbfgsEstimator(offset=True),
+        WindowedEstimator(),
+        WindowedEstimator(window=3),
+        WindowedEstimator(window=1),
+        WindowedEstimator(offset=True),
         RlsEstimator(),
         RlsEstimator(offset=True),
         BatchLeastSquares(),

@@ -11,6 +11,7 @@ Layers, highest first (a module may import its own layer and any layer below it)
     core                             (control law, supervisor, per-cycle pipeline, timing)
     estimation                       (optimiser, estimators, set point)
     config                           (schema and loader)
+    numeric                          (elementwise operations for one trial or many)
 
 Every import counts, also one inside a function: a lazy import is still a dependency.
 """
@@ -32,6 +33,7 @@ LAYERS: list[set[str]] = [
     {"core"},
     {"estimation"},
     {"config"},
+    {"numeric"},
 ]
 MAX_LINES = 500
 # modules still over the limit, with the line count they may not grow past; each entry goes

@@ -10,10 +10,9 @@ Also the time ``semiactive check``'s verdict takes
 the balloon and the plate. Goal: under about 2 s.
 
 ``--parity N``: the batch simulator against ``sim.simulate`` on N random gain sets per config
-as ``tune`` uses them (the configured estimator and noise in ``simulate``; the batch is
-noise-free with the estimator replaced by ``n_trust``): the spread of the differences in
-overshoot, settling time and final force (tests/test_batch_parity.py shows they vanish on
-noise-free worlds with a known stiffness).
+as ``tune`` uses them (the configured estimator and noise in both): the spread of the
+differences in overshoot, settling time and final force (tests/test_batch_parity.py holds
+them to rounding on its cases).
 """
 
 from __future__ import annotations
@@ -24,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from semiactive.analysis.batch import learning_n_trust, simulate_batch
+from semiactive.analysis.batch import simulate_batch
 from semiactive.analysis.check import nonlinear_verdict
 from semiactive.analysis.tune import _with_gains, sample_gains
 from semiactive.config import load
@@ -40,8 +39,7 @@ def parity(n: int) -> None:
     for name in ("balloon", "aluminum_plate"):
         cfg = load(ROOT / f"config/{name}.yaml", ["trial.retract=false"])
         g = sample_gains(cfg, n, np.random.default_rng(5))
-        r = simulate_batch(cfg, g[:, 0], g[:, 1], g[:, 2], cfg.environment.stiffness,
-                           n_trust=learning_n_trust(cfg))
+        r = simulate_batch(cfg, g[:, 0], g[:, 1], g[:, 2], cfg.environment.stiffness)
         d_ov, d_st, d_ff, same = [], [], [], 0
         for i, (lam, bf, bv) in enumerate(g):
             res = simulate(_with_gains(cfg, lam, bf, bv))
@@ -73,17 +71,14 @@ def main() -> None:
     args = ap.parse_args()
     cfg = load(ROOT / "config/balloon.yaml")
     gains = sample_gains(cfg, args.sets, np.random.default_rng(0))
-    n_trust = learning_n_trust(cfg)
     t0 = time.perf_counter()
-    r = simulate_batch(cfg, gains[:, 0], gains[:, 1], gains[:, 2], cfg.environment.stiffness,
-                       n_trust=n_trust)
+    r = simulate_batch(cfg, gains[:, 0], gains[:, 1], gains[:, 2], cfg.environment.stiffness)
     vec = time.perf_counter() - t0
     done = int(r["completed"].sum())
     t0 = time.perf_counter()
     for lo in range(0, args.sets, 2048):
         g = gains[lo:lo + 2048]
-        simulate_batch(cfg, g[:, 0], g[:, 1], g[:, 2], cfg.environment.stiffness,
-                       n_trust=n_trust)
+        simulate_batch(cfg, g[:, 0], g[:, 1], g[:, 2], cfg.environment.stiffness)
     vec_chunked = time.perf_counter() - t0
     single = []
     no_retract = load(ROOT / "config/balloon.yaml", ["trial.retract=false"])

@@ -19,17 +19,18 @@ Nothing of a trial is coded here a second time. It runs, on arrays, what
   have written.
 
 What arrays need, and only that, is here: allocation, masks, the per-case surface fit on the
-cycle that touches, the rows kept as (cycles, cases) arrays.
+cycle that touches, the rows kept as (cycles, cases) arrays, and:
+
+* the estimator: the configured one per case; the default windowed one as
+  :class:`~semiactive.estimation.windowed.WindowedBatch` (the one-trial estimator's fit on
+  arrays), any other as one object per case (exact, slower).
 
 Simplifications (named):
 
-* the estimator is not run: a learning estimator (``lbfgs``/``rls``) keeps the prior's
-  ``x_fd`` for the first ``n_trust`` learning updates, then ``x_fd`` uses the wall's true
-  secant stiffness (an estimate that is exact once trusted); ``known``/``fixed``/``none`` are
-  their constant estimates; the surface offset estimate (``learning.offset``) is taken as 0;
-* no sensor staleness, invalid samples, overruns or sensor checks (the simulated sensor has
-  none of them); a flat frictionless wall, no slide, the speedl plant only
-  (``simulation.plant: paper`` is refused).
+* a case stops only on what the cycle decides: the live checks of a trial (the robot's
+  state, the clock, the sensor's staleness and validity runs, overruns) and the loop's sensor
+  plausibility check (``core/sensor_check.py``) are not run; a flat frictionless wall, no
+  slide, the speedl plant only (``simulation.plant: paper`` is refused).
 """
 
 from __future__ import annotations
@@ -45,18 +46,17 @@ from semiactive.core import supervisor as sv
 from semiactive.core.contact import SURFACE_HISTORY, ContactLevels, surface_from_history
 from semiactive.core.control import bv_limit, gains_from_config
 from semiactive.core.cycle import (
-    PHASE_CONTACT,
     PHASE_DONE,
     PHASE_STOPPED,
     CycleParams,
     CycleState,
     cycle,
 )
-from semiactive.core.elementwise import ARRAY
 from semiactive.core.timing import RemoteClock, TimeAligner
 from semiactive.estimation.build import build_estimator
-from semiactive.estimation.estimators import Estimate
-from semiactive.estimation.setpoint import set_point
+from semiactive.estimation.setpoint import SetPoint, set_point_of
+from semiactive.estimation.windowed import WindowedBatch, WindowedEstimator
+from semiactive.numeric.elementwise import ARRAY
 from semiactive.trial.loop import LoopOutcome, tare, trial_time_bound
 from semiactive.trial.meter import Meter
 from semiactive.trial.metrics import hold_metrics
@@ -69,29 +69,35 @@ STOP_NAMES = {code: (name or sv.COMPLETED) for code, name in enumerate(sv.REASON
 _ENDED = -1
 
 
-def x_fd_before_after(cfg: Config, stiffness: float) -> tuple[float, float]:
-    """(x_fd before the estimate is trusted, x_fd after) [m] for a wall of ``stiffness``."""
-    k_sec = truth_stiffness(cfg, stiffness)
+def x_fd_prior(cfg: Config, stiffness: float) -> float:
+    """The x_fd [m] a trial starts its hold with against a wall of ``stiffness``: the set
+    point of the configured estimator's initial estimate."""
     lc = cfg.learning
-    sp = (cfg.controller.force_setpoint, float(lc.z0[0]), lc.k_min, lc.k_max)
-    before = set_point(build_estimator(cfg, truth_stiffness=k_sec).estimate, *sp)
-    if lc.method in ("lbfgs", "rls"):
-        return before, set_point(Estimate(k_sec, 0.0, 0.0, 1, True), *sp)
-    return before, before
+    est = build_estimator(cfg, truth_stiffness=truth_stiffness(cfg, stiffness))
+    return SetPoint(cfg.controller.force_setpoint, float(lc.z0[0]), lc.k_min,
+                    lc.k_max)(est.estimate)
 
 
 class _Hooks:
     """The cycle's hooks for N cases: the samples kept for the surface fit (every case sees
-    the same instants), the fit per case that touches, and the estimator model of the module
-    docstring (``x_fd`` leaves the prior after ``n_trust`` learning updates)."""
+    the same instants), the fit per case that touches, and the configured estimator per
+    case: the windowed one (``window = 0``) as one :class:`WindowedBatch` (the same fit the
+    one-trial estimator runs, on arrays), any other as one estimator object per case."""
 
-    def __init__(self, n: int, floor: float, prior: np.ndarray, trusted: np.ndarray,
-                 n_trust: int) -> None:
+    def __init__(self, cfg: Config, n: int, floor: float, k_env: np.ndarray) -> None:
         self.n = n
         self.hist: deque = deque(maxlen=SURFACE_HISTORY)
         self.floor = floor
-        self.prior, self.trusted, self.n_trust = prior, trusted, n_trust
-        self.n_upd = np.zeros(n, dtype=np.int64)
+        lc = cfg.learning
+        self.sp = SetPoint(cfg.controller.force_setpoint, float(lc.z0[0]), lc.k_min, lc.k_max)
+        walls = {float(k): truth_stiffness(cfg, float(k)) for k in np.unique(k_env)}
+        self.estimators = [build_estimator(cfg, truth_stiffness=walls[float(k)])
+                           for k in k_env]
+        self.batch = None
+        if isinstance(self.estimators[0], WindowedEstimator) \
+                and self.estimators[0].window == 0:
+            self.batch = WindowedBatch.like(self.estimators[0], n)
+        self.x_fd0 = np.array([self.sp(e.estimate) for e in self.estimators])
 
     def record(self, mask, s_f, force) -> None:
         self.hist.append((np.broadcast_to(s_f, (self.n,)), np.broadcast_to(force, (self.n,))))
@@ -106,8 +112,22 @@ class _Hooks:
         return out
 
     def learn(self, mask, x, xdot, force):
-        self.n_upd += mask
-        return np.where(self.n_upd > self.n_trust, self.trusted, self.prior)
+        x, xdot, force = (np.broadcast_to(a, (self.n,)) for a in (x, xdot, force))
+        if self.batch is not None:
+            b = self.batch
+            b.update(mask, x, xdot, force)
+            return set_point_of(b.k, b.x0, b.trusted, self.sp, ARRAY)
+        out = np.zeros(self.n)
+        for i in np.flatnonzero(mask):
+            out[i] = self.sp(self.estimators[i].update(float(x[i]), float(xdot[i]),
+                                                       float(force[i])))
+        return out
+
+    def k_hat(self) -> np.ndarray:
+        """The current stiffness estimate per case [N/m]."""
+        if self.batch is not None:
+            return self.batch.k.copy()
+        return np.array([e.estimate.k for e in self.estimators])
 
 
 class _NoRows:
@@ -119,15 +139,14 @@ class _NoRows:
 
 
 def simulate_batch(cfg: Config, lam, bf, bv_max, stiffness, transport_delay=None,
-                   n_trust: int = 0, seed: int | None = None, progress=None,
+                   seed: int | None = None, progress=None,
                    penetration_limit: bool = True, hold_only: bool = True
                    ) -> dict[str, np.ndarray]:
     """Simulate one trial per element of ``lam`` [N s/m^2], ``bf``, ``bv_max``
     [N s/m], wall ``stiffness`` (``environment.stiffness`` units) and ``transport_delay``
     [s] (default ``robot.transport_delay``), broadcast to a common shape (N,).
 
-    n_trust: learning updates before a learning estimator's x_fd leaves the prior (module
-    docstring). seed: the ``sim.simulate`` seed whose robot tick phase, sensor phase and noise
+    seed: the ``sim.simulate`` seed whose robot tick phase, sensor phase and noise
     are used (default ``simulation.seed``). progress: ``callable(fraction)`` or None.
     penetration_limit: False lifts ``safety.max_penetration`` (check's margin runs: a soft
     wall is not a workspace stop). hold_only: end each trial with its hold (no retract,
@@ -137,7 +156,8 @@ def simulate_batch(cfg: Config, lam, bf, bv_max, stiffness, transport_delay=None
     (overshoot_pct, settling_time_s: inf unless the trial completed, peak_force_N,
     contact_losses, contact_time_s from the first row, final_force_N, late_losses,
     late_outside, ripple_N), and max_speed (largest |command| before the clamp [m/s]), stop
-    (a code of :data:`STOP_NAMES`), completed (the trial ended as configured).
+    (a code of :data:`STOP_NAMES`), completed (the trial ended as configured), k_hat (the
+    stiffness estimate at the end [N/m]), end_s (the time of its last row [s]).
     """
     if cfg.simulation.plant != "speedl":
         raise ValueError("the batch simulator models simulation.plant 'speedl' only")
@@ -152,11 +172,6 @@ def simulate_batch(cfg: Config, lam, bf, bv_max, stiffness, transport_delay=None
     lam, bf, bv_max, k_env, delay = (np.array(a, dtype=float).ravel() for a in arrays)
     n = lam.size
     fd = c.force_setpoint
-    # x_fd before / after a learning estimator is trusted, per wall
-    walls = np.unique(k_env)
-    xfd = np.array([x_fd_before_after(cfg, k) for k in walls])[np.searchsorted(walls, k_env)]
-    if cfg.learning.method not in ("lbfgs", "rls"):
-        n_trust = 0
 
     world = SimWorld(cfg, np.random.default_rng(cfg.simulation.seed if seed is None else seed),
                      stiffness=k_env, delay=delay)
@@ -176,9 +191,9 @@ def simulate_batch(cfg: Config, lam, bf, bv_max, stiffness, transport_delay=None
     if not penetration_limit:
         params = dataclasses.replace(params, limits=dataclasses.replace(
             params.limits, max_penetration=math.inf))
-    hooks = _Hooks(n, levels.floor, xfd[:, 0], xfd[:, 1], n_trust)
+    hooks = _Hooks(cfg, n, levels.floor, k_env)
     st = CycleState(n, t_start, 0.0, tc.surface_distance)
-    st.x_fd = xfd[:, 0].copy()
+    st.x_fd = hooks.x_fd0.copy()
     stop = np.zeros(n, dtype=np.int64)
     if refused is not None:
         st.phase[:] = PHASE_STOPPED
@@ -226,31 +241,14 @@ def simulate_batch(cfg: Config, lam, bf, bv_max, stiffness, transport_delay=None
                 "contact_losses": np.zeros(n, dtype=np.int64), "contact_time_s": nan,
                 "final_force_N": nan, "late_losses": np.zeros(n, dtype=np.int64),
                 "late_outside": np.zeros(n, dtype=bool), "ripple_N": nan, "stop": stop,
-                "completed": completed}
-    h = hold_metrics(np.array(rows_t), np.array(rows_f), np.array(rows_phase),
-                     np.array(rows_c), fd, outcome.t0)
+                "completed": completed, "k_hat": hooks.k_hat(), "end_s": nan}
+    times, phases = np.array(rows_t), np.array(rows_phase)
+    h = hold_metrics(times, np.array(rows_f), phases, np.array(rows_c), fd, outcome.t0)
+    end_s = times[phases.shape[0] - 1 - np.argmax(phases[::-1] != _ENDED, axis=0)]
     return {"overshoot_pct": h["overshoot_pct"],
             "settling_time_s": np.where(completed, h["settling_time_s"], np.inf),
             "peak_force_N": h["peak_force_N"], "max_speed": max_v,
             "contact_losses": h["contact_losses"], "contact_time_s": h["contact_time_s"],
             "final_force_N": h["final_force_N"], "late_losses": h["late_losses"],
             "late_outside": h["late_outside"], "ripple_N": h["ripple_N"], "stop": stop,
-            "completed": completed}
-
-
-def learning_n_trust(cfg: Config) -> int:
-    """Learning updates before the configured estimator is trusted, from one
-    ``sim.simulate`` of ``cfg`` (0 for the constant estimators)."""
-    if cfg.learning.method not in ("lbfgs", "rls"):
-        return 0
-    from semiactive.worlds.sim import simulate
-
-    # the estimate is trusted early in the hold, or never
-    short = updated(cfg, {"trial.duration": min(cfg.trial.duration, 3.0),
-                          "trial.retract": False})
-    cols = simulate(short).columns()
-    hold = (cols["phase"] == PHASE_CONTACT) & (cols["in_contact"] > 0.5)
-    prior = x_fd_before_after(cfg, cfg.environment.stiffness)[0]
-    xf = cols["x_fd"][hold]
-    changed = np.flatnonzero(np.abs(xf - prior) > 1e-9 * max(prior, 1e-12))
-    return int(changed[0]) if changed.size else int(xf.size)
+            "completed": completed, "k_hat": hooks.k_hat(), "end_s": end_s}

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from semiactive.analysis.batch import STOP_NAMES, learning_n_trust, simulate_batch
+from semiactive.analysis.batch import STOP_NAMES, simulate_batch
 from semiactive.analysis.slide_check import slide_report
 from semiactive.analysis.stability import Analysis, analyse
 from semiactive.config import Config, updated
@@ -135,7 +135,6 @@ def nonlinear_runs(cfg: Config, seeds: int = PHASE_SEEDS) -> list[Run]:
         # stability is judged on a hold long enough to settle, whatever the trial's own hold
         cfg = updated(cfg, {"trial.duration": CHECK_HOLD_S})
     c = cfg.controller
-    n_trust = learning_n_trust(cfg)
     k0, tick, d0 = cfg.environment.stiffness, cfg.robot_period(), cfg.robot.transport_delay
     kf, xf = np.meshgrid(np.asarray(factors, float), np.asarray(extra_ticks, float))
     kf, xf = kf.ravel(), xf.ravel()
@@ -145,7 +144,7 @@ def nonlinear_runs(cfg: Config, seeds: int = PHASE_SEEDS) -> list[Run]:
     for j in range(seeds):
         seed = cfg.simulation.seed + j
         r = simulate_batch(cfg, c.lam, c.bf, c.bv_max, k0 * kf, d0 + xf * tick,
-                           n_trust=n_trust, seed=seed, penetration_limit=False)
+                           seed=seed, penetration_limit=False)
         for i in range(kf.size):
             stop = STOP_NAMES[int(r["stop"][i])] if r["completed"][i] or r["stop"][i] \
                 else "incomplete"

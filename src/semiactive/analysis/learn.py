@@ -43,9 +43,9 @@ from semiactive.estimation.build import build_estimator
 from semiactive.estimation.estimate import TRUSTED_HELP
 from semiactive.estimation.estimators import (
     BatchLeastSquares,
-    LbfgsEstimator,
     PaperLbfgsEstimator,
     RlsEstimator,
+    WindowedEstimator,
 )
 from semiactive.trial.recorder import read_csv
 
@@ -139,12 +139,12 @@ def _trial_config(path: Path):
 def estimators(z0: tuple[float, float]) -> dict[str, object]:
     """The comparison set, all started at ``z0`` = (k [N/m], b [N s/m])."""
     return {
-        "lbfgs windowed (window all, epsilon 1e-3)": LbfgsEstimator(z0=z0, epsilon=1e-3),
+        "lbfgs windowed (window all, solved exactly)": WindowedEstimator(z0=z0),
         "lbfgs paper (Algorithm 1 as written, epsilon 1e-3)":
             PaperLbfgsEstimator(z0=z0, epsilon=1e-3),
         "rls (forgetting 0.995)": RlsEstimator(z0=z0, forgetting=0.995),
         "batch least squares": BatchLeastSquares(),
-        "lbfgs windowed + offset": LbfgsEstimator(z0=(*z0, 0.0), epsilon=1e-3, offset=True),
+        "lbfgs windowed + offset": WindowedEstimator(z0=(*z0, 0.0), offset=True),
         "batch least squares + offset": BatchLeastSquares(offset=True),
     }
 

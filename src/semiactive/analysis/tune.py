@@ -19,8 +19,7 @@ Two stages:
 
 1. :func:`semiactive.analysis.batch.simulate_batch` (one numpy element per gain set and
    stiffness; the functions of the one-trial simulator fed arrays; its named simplifications
-   are in that module's docstring), with ``n_trust`` measured from one ``sim.simulate`` run of
-   the config (when its estimate became trusted).
+   are in that module's docstring), the configured estimator learning in every case.
 2. The best few are re-simulated with the one-trial :func:`semiactive.worlds.sim.simulate`
    (noise, the configured estimator, retract) at every simulated stiffness and for
    ``verify_seeds``; only those meeting every constraint there are kept. Both sets of
@@ -43,9 +42,8 @@ from tqdm import tqdm
 
 from semiactive.analysis.batch import (
     STOP_NAMES,
-    learning_n_trust,
     simulate_batch,
-    x_fd_before_after,
+    x_fd_prior,
 )
 from semiactive.analysis.check import nonlinear_verdict
 from semiactive.analysis.stability import LoopModel, loop_model
@@ -122,7 +120,6 @@ class TuneResult:
     stiffnesses: list[float]            # simulated walls (environment.stiffness values)
     stiffness_grid: list[float]         # secant stiffnesses of the stability check
     max_overshoot_pct: float
-    n_trust: int
     elapsed_s: float
     interrupted: bool = False
     notes: list[str] = field(default_factory=list)
@@ -324,11 +321,9 @@ def tune(cfg: Config, max_overshoot_pct: float, stiffness_range: tuple[float, fl
     else:
         ks = [cfg.environment.stiffness]
         grid = [truth_stiffness(cfg, ks[0])]
-    n_trust = learning_n_trust(_with_gains(cfg, cfg.controller.lam, cfg.controller.bf,
-                                           cfg.controller.bv_max, ks[len(ks) // 2]))
     rng = np.random.default_rng(seed)
     gains = sample_gains(cfg, max(1, int(n_sets)), rng)
-    prior_xfd = (x_fd_before_after(cfg, ks[len(ks) // 2])[0]
+    prior_xfd = (x_fd_prior(cfg, ks[len(ks) // 2])
                  if cfg.learning.method in ("lbfgs", "rls") else None)
     parts: list[dict] = []
     done_sets = 0
@@ -346,7 +341,7 @@ def tune(cfg: Config, max_overshoot_pct: float, stiffness_range: tuple[float, fl
                     seen[0] = frac * m
 
                 r = simulate_batch(cfg, np.repeat(g[:, 0], nk), np.repeat(g[:, 1], nk),
-                                   np.repeat(g[:, 2], nk), np.tile(ks, m), n_trust=n_trust,
+                                   np.repeat(g[:, 2], nk), np.tile(ks, m),
                                    progress=cb)
                 bar.update(m - seen[0])
                 rad = stability_margin(cfg, g[:, 0], g[:, 1], g[:, 2], grid, prior_xfd)
@@ -422,7 +417,7 @@ def tune(cfg: Config, max_overshoot_pct: float, stiffness_range: tuple[float, fl
     passed.sort(key=lambda c: (c.verified["settling_time_s"], c.verified["overshoot_pct"]))
     return TuneResult(passed[0] if passed else None, passed[1:], baseline, cands, verified,
                       [float(k) for k in ks], [float(k) for k in grid], max_overshoot_pct,
-                      n_trust, time.perf_counter() - t_start, interrupted, notes, b)
+                      time.perf_counter() - t_start, interrupted, notes, b)
 
 
 def parse_range(text: str) -> tuple[float, float]:

@@ -81,7 +81,7 @@ def write_outputs(result: TuneResult, out_dir: str | Path) -> dict[str, Path]:
         "baseline": cd(result.baseline), "verified": [cd(c) for c in result.verified],
         "max_overshoot_pct": result.max_overshoot_pct, "stiffnesses": result.stiffnesses,
         "stiffness_grid": result.stiffness_grid, "n_sets": len(result.candidates),
-        "n_feasible": sum(c.feasible for c in result.candidates), "n_trust": result.n_trust,
+        "n_feasible": sum(c.feasible for c in result.candidates),
         "elapsed_s": result.elapsed_s, "interrupted": result.interrupted,
         "binding_constraint": result.binding, "notes": result.notes})
     paths = {"json": out / "tune.json", "png": out / "pareto.png"}

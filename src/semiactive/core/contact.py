@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from semiactive.core.elementwise import SCALAR, Elementwise
+from semiactive.numeric.elementwise import SCALAR, Elementwise, elementwise
 
 #: a force this many times ``sigma_k`` noise sigmas declares contact without the debounce
 CERTAIN_CONTACT = 2.0
@@ -113,6 +113,7 @@ class ContactLevels:
                         tc.contact_sigma_k, tc.contact_debounce)
 
 
+@elementwise
 def contact_switch(in_contact, run, force, lv: ContactLevels, xp: Elementwise = SCALAR):
     """One sample of the debounced contact switch: ``(state, run)`` after ``force`` [N].
 

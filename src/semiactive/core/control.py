@@ -34,6 +34,8 @@ from typing import NamedTuple, TypeVar
 
 import numpy as np
 
+from semiactive.numeric.elementwise import ARRAY, SCALAR, Elementwise, elementwise
+
 #: ``controller.integrator`` choices (see the module docstring)
 EXPLICIT = "explicit"
 SEMI_IMPLICIT = "semi-implicit"
@@ -42,19 +44,19 @@ INTEGRATORS = (EXPLICIT, SEMI_IMPLICIT)
 Num = TypeVar("Num", float, np.ndarray)
 
 
+@elementwise
 def semi_active_damping(x: float, x_fd: float, lam: float, bv_max: float,
-                        in_contact: bool) -> float:
+                        in_contact: bool, xp: Elementwise | None = None) -> float:
     """Virtual damping b_v [N s/m], eq. (7): ``min(lambda |x - x_fd|, bv_max)`` in contact, else 0.
 
     x, x_fd: penetration and its force set point [m]; lam: lambda [N s/m^2]; bv_max [N s/m].
     Floats, or numpy arrays of any of the arguments (elementwise; ``in_contact`` then may be
-    a boolean array).
+    a boolean array); ``xp``: the namespace (default: arrays if any argument is one).
     """
-    if any(isinstance(a, np.ndarray) for a in (x, x_fd, lam, bv_max, in_contact)):
-        return np.where(in_contact, np.minimum(lam * np.abs(x - x_fd), bv_max), 0.0)
-    if not in_contact:
-        return 0.0
-    return min(lam * abs(x - x_fd), bv_max)
+    if xp is None:
+        xp = ARRAY if any(isinstance(a, np.ndarray) for a in (x, x_fd, lam, bv_max, in_contact)) \
+            else SCALAR
+    return xp.where(in_contact, xp.minimum(lam * abs(x - x_fd), bv_max), 0.0)
 
 
 def bv_limit(mass: float, bf: Num, rate_hz: float, integrator: str) -> Num:

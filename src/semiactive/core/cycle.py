@@ -7,8 +7,8 @@ stopped), the restart of the free-motion reference after a contact loss, the set
 damping of eq. 7), the admittance step and the speed clamp. It is elementwise: the state
 (:class:`CycleState`) and the measurement hold floats for one trial
 (:class:`~semiactive.core.pipeline.ContactPipeline`, namespace
-:data:`~semiactive.core.elementwise.SCALAR`) or numpy arrays for many
-(:mod:`semiactive.analysis.batch`, :data:`~semiactive.core.elementwise.ARRAY`), and both run
+:data:`~semiactive.numeric.elementwise.SCALAR`) or numpy arrays for many
+(:mod:`semiactive.analysis.batch`, :data:`~semiactive.numeric.elementwise.ARRAY`), and both run
 this one function.
 
 What is not elementwise the caller supplies through :class:`CycleHooks`: the samples kept for
@@ -39,10 +39,10 @@ from semiactive.core.control import (
     integrated_force,
     semi_active_damping,
 )
-from semiactive.core.elementwise import SCALAR, Elementwise
 from semiactive.core.supervisor import DONE as COMPLETED
 from semiactive.core.supervisor import GO, SENSOR, clamp_speed, limits_code
 from semiactive.core.supervisor import WORKSPACE_CODE as WORKSPACE
+from semiactive.numeric.elementwise import SCALAR, Elementwise, elementwise
 
 PHASE_ZERO, PHASE_APPROACH, PHASE_CONTACT, PHASE_RETRACT, PHASE_DONE, PHASE_STOPPED, \
     PHASE_SLIDE = range(7)
@@ -172,6 +172,7 @@ class CycleHooks(Protocol):
         """This cycle's tangential motion, after the clamp of the axis speed: a stop code."""
 
 
+@elementwise
 def approach_code(elapsed, force, force_ok, p: CycleParams, xp: Elementwise = SCALAR):
     """Before first contact: WORKSPACE after ``max_approach_time`` [s] of approach, SENSOR
     for a force below ``-PULL_FACTOR`` x the contact level (nothing pulls the tool toward the
@@ -181,6 +182,7 @@ def approach_code(elapsed, force, force_ok, p: CycleParams, xp: Elementwise = SC
     return w(elapsed > p.max_approach_time, WORKSPACE, w(pull, SENSOR, GO))
 
 
+@elementwise
 def reference(t, t0, s0, v0, speed: float, accel: float, xp: Elementwise = SCALAR):
     """The free-motion reference ``(travel [m], speed [m/s], acceleration [m/s^2])`` at ``t``
     [s]: from rest at ``s0`` [m] at ``t0``, accelerate at ``accel`` to ``speed``, then cruise;
@@ -197,6 +199,7 @@ def reference(t, t0, s0, v0, speed: float, accel: float, xp: Elementwise = SCALA
     return (w(cruise, s0 + speed * tau, x), w(cruise, speed, v), w(cruise, 0.0, a))
 
 
+@elementwise
 def retract_command(v_prev, s, sdot, speed: float, accel: float, period: float,
                     xp: Elementwise = SCALAR):
     """One step of the retract law: ``v = -clip(RETRACT_GAIN * s, speed)`` [m/s], rate-limited
@@ -209,6 +212,7 @@ def retract_command(v_prev, s, sdot, speed: float, accel: float, period: float,
     return v, (abs(s) < RETRACT_HOME_S) & (abs(sdot) < RETRACT_HOME_SDOT)
 
 
+@elementwise
 def _stop(st: CycleState, mask, code, xp: Elementwise) -> None:
     w = xp.where
     st.phase = w(mask, w(code == COMPLETED, PHASE_DONE, PHASE_STOPPED), st.phase)
@@ -217,6 +221,7 @@ def _stop(st: CycleState, mask, code, xp: Elementwise) -> None:
     st.out_stop = w(mask, code, st.out_stop)
 
 
+@elementwise
 def cycle(st: CycleState, p: CycleParams, hooks: CycleHooks, xp: Elementwise, t, s, sdot,
           force, force_ok, force_t, s_f, sdot_f, pre=GO) -> None:
     """One control cycle of every element of ``st``; the decisions land in ``st.out_*``.
@@ -241,9 +246,10 @@ def cycle(st: CycleState, p: CycleParams, hooks: CycleHooks, xp: Elementwise, t,
         return
     # the supervisor's limits, then the approach checks
     code = w(pre != GO, pre, limits_code(force, force_ok, s, st.surface, lim, xp))
-    approaching = (st.phase == PHASE_APPROACH) & xp.isnan(st.t_contact)
-    code = w((code == GO) & approaching,
-             approach_code(t - p.t_start, force, force_ok, p, xp), code)
+    approaching = live & (st.phase == PHASE_APPROACH) & xp.isnan(st.t_contact)
+    if xp.any(approaching):
+        code = w((code == GO) & approaching,
+                 approach_code(t - p.t_start, force, force_ok, p, xp), code)
     halt = live & (code != GO)
     if xp.any(halt):
         _stop(st, halt, code, xp)
@@ -333,12 +339,19 @@ def cycle(st: CycleState, p: CycleParams, hooks: CycleHooks, xp: Elementwise, t,
         if not xp.any(live):
             return
     in_law = holding & in_contact
+    free = live & not_(in_law)
     g = gains
-    bv = w(in_law, semi_active_damping(x, st.x_fd, g.lam, g.bv_max, True), 0.0)
-    xr, vr, ar = reference(t, st.ref_t0, st.ref_s0, st.ref_v0, p.approach_speed,
-                           p.approach_accel, xp)
-    f_c = w(in_law, contact_force_command(g.force_setpoint, g.kp2, g.bf, bv, force, xdot),
-            free_motion_force(g.mass, g.kp1, g.kd, s, xdot, xr, vr, ar))
+    if xp.any(in_law):
+        bv = semi_active_damping(x, st.x_fd, g.lam, g.bv_max, in_law, xp)
+        f_c = contact_force_command(g.force_setpoint, g.kp2, g.bf, bv, force, xdot)
+    else:
+        bv = f_c = 0.0
+    if xp.any(free):
+        xr, vr, ar = reference(t, st.ref_t0, st.ref_s0, st.ref_v0, p.approach_speed,
+                               p.approach_accel, xp)
+        f_c = w(in_law, f_c, free_motion_force(g.mass, g.kp1, g.kd, s, xdot, xr, vr, ar))
+    else:
+        xr = 0.0
     damping = w(in_law, g.bf + bv, g.kd)
     v = admittance_step(st.v_cmd, f_c, w(in_contact, force, 0.0), g.mass, p.period, damping,
                         g.integrator)

@@ -15,7 +15,7 @@ Coordinates. ``s`` is the TCP travel from the start pose along the contact axis 
 (positive toward the surface); the surface travel comes from the contact detector
 (:mod:`semiactive.core.contact`; with ``trial.surface_distance`` that distance); ``x = s -
 surface`` (``x > 0`` penetration). With the offset fit (``learning.offset``) the set point is
-``x0_hat + F_d / k_hat`` (:func:`semiactive.estimation.setpoint.set_point`).
+``x0_hat + F_d / k_hat`` (:class:`semiactive.estimation.setpoint.SetPoint`).
 
 Phases (numeric codes in ``trial.csv``, :mod:`semiactive.core.cycle`): 1 approach (position
 control on a trapezoidal reference toward the surface, eq. 3 top), 2 contact (force control
@@ -55,14 +55,14 @@ from semiactive.core.cycle import (
     cycle,
     retract_command,
 )
-from semiactive.core.elementwise import SCALAR
 from semiactive.core.normal import NormalEstimator
 from semiactive.core.path import path_from_config
 from semiactive.core.slide import SlideMotion, SlideStep, tilt_ok
 from semiactive.core.supervisor import CODE, GO, REASON, Limits, Measurement, Supervisor
 from semiactive.core.timing import TimeAligner
 from semiactive.estimation.estimators import Estimate
-from semiactive.estimation.setpoint import set_point
+from semiactive.estimation.setpoint import SetPoint
+from semiactive.numeric.elementwise import SCALAR
 
 __all__ = ["HOLDING", "PHASE_APPROACH", "PHASE_CONTACT", "PHASE_DONE", "PHASE_NAMES",
            "PHASE_RETRACT", "PHASE_SLIDE", "PHASE_STOPPED", "PHASE_ZERO", "PULL_FACTOR",
@@ -125,11 +125,12 @@ class ContactPipeline:
                                         sigma_k=tc.contact_sigma_k,
                                         debounce=tc.contact_debounce)
         lc = cfg.learning
-        self._set_point = (self.gains.force_setpoint, float(lc.z0[0]), lc.k_min, lc.k_max)
+        self._set_point = SetPoint(self.gains.force_setpoint, float(lc.z0[0]), lc.k_min,
+                                   lc.k_max)
         self.est = estimator.estimate
         self.params = CycleParams.from_config(cfg, self.gains, self.detector.levels,
                                               start_time)
-        self.state = CycleState(None, start_time, set_point(self.est, *self._set_point),
+        self.state = CycleState(None, start_time, self._set_point(self.est),
                                 tc.surface_distance)
         self.t0 = start_time
         self.stop_reason: str | None = None
@@ -198,7 +199,7 @@ class ContactPipeline:
         at = self.aligner.at(m.force_t) if force_ok else None
         s_f, sdot_f = at if at is not None else (m.s, m.sdot)
         self._m = m
-        cycle(st, self.params, self, SCALAR, m.t, m.s, m.sdot, m.force, force_ok, m.force_t,
+        cycle.scalar(st, self.params, self, SCALAR, m.t, m.s, m.sdot, m.force, force_ok, m.force_t,
               s_f, sdot_f, GO if pre is None else CODE[pre])
         reason = REASON[st.out_stop]
         if reason is not None and self.stop_reason is None:
@@ -216,7 +217,7 @@ class ContactPipeline:
 
     def learn(self, mask, x: float, xdot: float, force: float) -> float:
         self.est = self.estimator.update(x, xdot, force)
-        return set_point(self.est, *self._set_point)
+        return self._set_point(self.est)
 
     def slide_check(self, st: CycleState, force_ok: bool, holding: bool) -> int:
         m = self._m

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from semiactive.core.elementwise import SCALAR, Elementwise
+from semiactive.numeric.elementwise import SCALAR, Elementwise, elementwise
 
 # Stop reasons (docs/interfaces.md); 'internal_error' is ours: a non-finite command.
 COMPLETED = "completed"
@@ -114,6 +114,7 @@ class Limits:
                    period, stale)
 
 
+@elementwise
 def limits_code(force, force_ok, s, surface, lim: Limits, xp: Elementwise = SCALAR):
     """The limits on one measurement, elementwise: FORCE for a valid force [N] beyond
     ``max_force``, the WORKSPACE code for a travel ``s`` [m] beyond ``max_travel`` or a
@@ -123,6 +124,7 @@ def limits_code(force, force_ok, s, surface, lim: Limits, xp: Elementwise = SCAL
     return w(force_ok & (abs(force) > lim.max_force), FORCE, w(bad_w, WORKSPACE_CODE, GO))
 
 
+@elementwise
 def clamp_speed(v, run, lim: Limits, xp: Elementwise = SCALAR):
     """The clamp of a commanded axis speed ``v`` [m/s], elementwise: ``(speed, run, code)``
     with the speed clipped to ``max_speed``, ``run`` the clamped cycles in a row, SPEED once

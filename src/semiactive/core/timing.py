@@ -97,13 +97,12 @@ class TimeAligner:
             return (self._x[0], self._v[0]) if ts[0] - t_force <= self.tolerance else None
         if t_force >= ts[-1]:
             return (self._x[-1], self._v[-1]) if t_force - ts[-1] <= self.tolerance else None
-        lo, hi = 0, len(ts) - 1
-        while hi - lo > 1:
-            mid = (lo + hi) // 2
-            if ts[mid] <= t_force:
-                lo = mid
-            else:
-                hi = mid
+        # the newest interval first: a force sample is a few milliseconds older than the
+        # newest state, so the walk back is one or two steps
+        hi = len(ts) - 1
+        while ts[hi - 1] > t_force:
+            hi -= 1
+        lo = hi - 1
         w = (t_force - ts[lo]) / (ts[hi] - ts[lo])
         return (
             self._x[lo] + w * (self._x[hi] - self._x[lo]),

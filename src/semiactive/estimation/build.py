@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from semiactive.estimation.estimators import (
     FixedEstimator,
-    LbfgsEstimator,
     PaperLbfgsEstimator,
     RlsEstimator,
+    WindowedEstimator,
 )
 
 __all__ = ["build_estimator"]
@@ -25,9 +25,7 @@ def build_estimator(cfg, truth_stiffness: float | None = None):
                                    epsilon=lc.epsilon, memory=lc.memory,
                                    max_iterations=lc.max_iterations)
     if lc.method == "lbfgs":
-        return LbfgsEstimator(z0=tuple(lc.z0), delta1=lc.delta1, delta2=lc.delta2,
-                              epsilon=lc.epsilon, window=lc.window, memory=lc.memory,
-                              max_iterations=lc.max_iterations, offset=lc.offset)
+        return WindowedEstimator(z0=tuple(lc.z0), window=lc.window, offset=lc.offset)
     if lc.method == "rls":
         return RlsEstimator(z0=tuple(lc.z0), forgetting=lc.forgetting, offset=lc.offset)
     if lc.method == "known":

@@ -6,8 +6,8 @@ Model, on the contact axis, for contact samples only: F = k x + b xdot (+ c), c 
 
 Estimators (all O(1) per sample, plain floats, no numpy on the hot path):
 
-* ``LbfgsEstimator`` (``windowed.py``, ``learning.variant: windowed``, the default):
-  Algorithm 1 on a windowed, rescaled least-squares cost.
+* ``WindowedEstimator`` (``windowed.py``, ``learning.variant: windowed``, the default):
+  the exact minimiser of the windowed least-squares cost (what Algorithm 1 converges to).
 * ``PaperLbfgsEstimator`` (``paper.py``, ``learning.variant: paper``): Algorithm 1 as the
   paper writes it (one-sample cost, raw variables, B0 = I, weak Wolfe).
 * ``RlsEstimator`` (here): recursive least squares with gated exponential forgetting.
@@ -15,7 +15,7 @@ Estimators (all O(1) per sample, plain floats, no numpy on the hot path):
 * ``FixedEstimator`` (here): a constant (``learning.method`` fixed/known/none).
 
 This module also re-exports the public names of its siblings, so that
-``from semiactive.estimation.estimators import LbfgsEstimator, safe_x_fd`` keeps working.
+``from semiactive.estimation.estimators import WindowedEstimator, safe_x_fd`` works.
 
 Which velocity: feed the robot's reported TCP speed, time-aligned to the force sample
 (``semiactive.core.timing.TimeAligner``). A skew tau between force and position makes the
@@ -67,7 +67,7 @@ from semiactive.estimation.optimiser import (
 )
 from semiactive.estimation.paper import PaperLbfgsEstimator
 from semiactive.estimation.setpoint import safe_x_fd, secant_stiffness_hc
-from semiactive.estimation.windowed import LbfgsEstimator
+from semiactive.estimation.windowed import WindowedBatch, WindowedEstimator
 
 __all__ = [
     "MAX_ABS_FORCE",
@@ -77,11 +77,12 @@ __all__ = [
     "Estimate",
     "Estimator",
     "FixedEstimator",
-    "LbfgsEstimator",
     "LbfgsResult",
     "LineSearchResult",
     "PaperLbfgsEstimator",
     "RlsEstimator",
+    "WindowedBatch",
+    "WindowedEstimator",
     "lbfgs_direction",
     "lbfgs_minimize",
     "safe_x_fd",

@@ -11,7 +11,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-__all__ = ["MIN_INFO", "PIVOT", "RunningSums", "chol_scaled", "conditional_info", "spd_solve"]
+import numpy as np
+
+from semiactive.numeric.elementwise import SCALAR, Elementwise, elementwise
+
+__all__ = ["MIN_INFO", "PIVOT", "RunningSums", "add_sample", "chol_scaled", "conditional_info",
+           "spd_solve"]
 
 MIN_INFO = 1e-24
 """A parameter with sum(phi_j^2) below this carries no information."""
@@ -80,33 +85,51 @@ def spd_solve(m: list[list[float]], rhs: list[float]) -> tuple[list[float], list
     return z, dinv
 
 
+@elementwise
+def add_sample(s, mask, x, v, f, w: float = 1.0, xp: Elementwise = SCALAR) -> None:
+    """Add (``w = 1``) or remove (``w = -1``) the sample (x, v, f) to the running sums ``s``
+    where ``mask`` holds. Elementwise: floats, or arrays of one shape (one trial each)."""
+    wm = xp.where(mask, w, 0.0)
+    x = xp.where(mask, x, 0.0)
+    v = xp.where(mask, v, 0.0)
+    f = xp.where(mask, f, 0.0)
+    s.n = s.n + xp.where(mask, 1 if w > 0 else -1, 0)
+    wx, wv = wm * x, wm * v
+    s.xx = s.xx + wx * x
+    s.xv = s.xv + wx * v
+    s.vv = s.vv + wv * v
+    s.x = s.x + wx
+    s.v = s.v + wv
+    s.xf = s.xf + wx * f
+    s.vf = s.vf + wv * f
+    s.f = s.f + wm * f
+    s.ff = s.ff + wm * f * f
+
+
 class RunningSums:
-    """Running sums of phi phi^T, phi F, F^2 with phi = [x, xdot(, 1)]."""
+    """Running sums of phi phi^T, phi F, F^2 with phi = [x, xdot(, 1)]: floats, or (``n``
+    given) arrays of n trials' sums."""
 
-    __slots__ = ("offset", "n", "xx", "xv", "vv", "x", "v", "xf", "vf", "f", "ff")
+    __slots__ = ("offset", "size", "n", "xx", "xv", "vv", "x", "v", "xf", "vf", "f", "ff")
 
-    def __init__(self, offset: bool) -> None:
+    def __init__(self, offset: bool, n: int | None = None) -> None:
         self.offset = offset
+        self.size = n
         self.clear()
 
     def clear(self) -> None:
-        self.n = 0
-        self.xx = self.xv = self.vv = self.x = self.v = 0.0
-        self.xf = self.vf = self.f = self.ff = 0.0
+        if self.size is None:
+            self.n = 0
+            self.xx = self.xv = self.vv = self.x = self.v = 0.0
+            self.xf = self.vf = self.f = self.ff = 0.0
+            return
+        self.n = np.zeros(self.size, dtype=np.int64)
+        for name in ("xx", "xv", "vv", "x", "v", "xf", "vf", "f", "ff"):
+            setattr(self, name, np.zeros(self.size))
 
     def add(self, x: float, v: float, f: float, w: float = 1.0) -> None:
-        """Add (w = 1) or remove (w = -1) one sample."""
-        self.n += 1 if w > 0 else -1
-        wx, wv = w * x, w * v
-        self.xx += wx * x
-        self.xv += wx * v
-        self.vv += wv * v
-        self.x += wx
-        self.v += wv
-        self.xf += wx * f
-        self.vf += wv * f
-        self.f += w * f
-        self.ff += w * f * f
+        """Add (w = 1) or remove (w = -1) one sample (one trial's sums)."""
+        add_sample.scalar(self, True, x, v, f, w)
 
     def matrix(self) -> list[list[float]]:
         if self.offset:

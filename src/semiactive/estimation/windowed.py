@@ -1,129 +1,172 @@
-"""Our default estimator (``learning.variant: windowed``): Algorithm 1 of Wang et al. 2020
-on a windowed, rescaled least-squares cost, warm-started every sample (``LbfgsEstimator``).
+"""Our default estimator (``learning.method: lbfgs``, ``learning.variant: windowed``): the
+minimiser of the windowed least-squares cost of Wang et al. 2020's eq. (17), solved exactly.
 
-It departs from the paper's literal algorithm (``semiactive.estimation.paper``) in three
-named ways: the cost sums a window of samples instead of one (eq. 17 has rank one and no
-unique minimiser), the variables are rescaled by the diagonal of the Hessian (raw k ~ 1e4
-against b ~ 1e1 and x ~ 1e-3 against xdot ~ 1e-2 make the raw problem ill-conditioned), and
-the estimate reaches x_fd only once trusted (``semiactive.estimation.estimate``).
+The paper minimises ``J = (F - k x - b xdot)^2`` with L-BFGS (Algorithm 1; as written:
+``semiactive.estimation.paper``). That cost has rank one and no unique minimiser, so we sum
+it over a window of samples (all since contact by default), ``J(z) = sum (F_i - k x_i - b
+xdot_i [- c])^2``, a quadratic in ``z = (k, b[, c])`` with constant Hessian ``2A`` (``A = sum
+phi phi^T``, ``phi = (x, xdot[, 1])``). L-BFGS on a quadratic converges to its minimiser,
+``A z = r``; this estimator computes that point directly from running sums, O(1) per sample
+whatever the window, with no iteration, tolerance or line search to tune. Departures from
+the paper, named: the windowed cost, this closed-form solve, gating of poorly excited
+parameters, and a trust rule before the estimate reaches ``x_fd``
+(``semiactive.estimation.estimate``).
+
+The solve is elementwise (:func:`windowed_fit`): one trial's floats (:class:`WindowedEstimator`)
+or many trials' arrays (:class:`WindowedBatch`, the batch simulator), one implementation.
+
+Solve. Frozen parameters (gating, below) keep their value: their rows of the normal
+equations become identities and their contributions move to the right-hand side. The
+system is solved in Jacobi-scaled variables (unit diagonal, so ``k ~ 1e4`` against ``b ~
+1e1`` and ``x ~ 1e-3`` against ``xdot ~ 1e-2`` do not matter), exactly; where it is
+singular (determinant below :data:`SINGULAR`: a single-sample window, ``window = 1``) a ridge
+of :data:`RIDGE` on the unit diagonal gives the smallest scaled correction from the previous
+estimate, which is where L-BFGS warm-started there would go.
+
+Excitation gating: b is estimated only while (a) the window's rms velocity
+``sqrt(sum xdot^2 / n) >= gate_xdot`` and (b) for a finite window of >= 2 samples, the
+window's conditional information about b, ``1 / [A^-1]_bb``, is >= ``gate_fraction`` times the
+largest it has had since reset; otherwise b is frozen and only k (, c) are fitted. With
+``offset``, k is likewise frozen while the window's standard deviation of x is below
+``gate_x`` or its conditional information fails (b) (steady contact cannot separate k from
+c). (a) keeps regressor noise from attenuating b (a central difference of position noise
+sigma_x at rate f_s has sigma_v = 0.71 sigma_x f_s); (b) keeps the estimate of the
+best-excited window once the transient has left it (vacuous for ``window = 0``).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
+import numpy as np
+
 from semiactive.estimation.estimate import (
+    MAX_ABS_FORCE,
+    MAX_ABS_X,
+    MAX_ABS_XDOT,
     NOISE_FLOOR,
     TRUST_REL,
     TRUST_SAMPLES,
+    Z95,
     Estimate,
     EstimatorBase,
     check_z0,
     make_estimate,
-    ratio_ok,
 )
-from semiactive.estimation.lsq import MIN_INFO, RunningSums, conditional_info, spd_solve
-from semiactive.estimation.optimiser import dot, lbfgs_minimize
+from semiactive.estimation.lsq import MIN_INFO, RunningSums, add_sample, conditional_info
+from semiactive.numeric.elementwise import ARRAY, SCALAR, Elementwise, elementwise
 
-__all__ = ["LbfgsEstimator"]
+__all__ = ["RIDGE", "WindowedBatch", "WindowedEstimator", "windowed_fit"]
+
+#: ridge on the unit diagonal of the Jacobi-scaled normal equations where they are singular
+#: (module docstring)
+RIDGE = 1e-6
+#: a scaled system whose determinant (at most 1) is below this counts as singular
+SINGULAR = 1e-10
 
 
-class LbfgsEstimator(EstimatorBase):
-    """The paper's Algorithm 1 on a windowed least-squares cost, warm-started every sample.
+@elementwise
+def windowed_fit(s, k, b, c, offset: bool, gate_x: float, gate_xdot: float, informed_k,
+                 informed_b, xp: Elementwise = SCALAR):
+    """The minimiser of the windowed cost held in the running sums ``s``
+    (:class:`~semiactive.estimation.lsq.RunningSums`: n, xx, xv, vv, x, v, xf, vf, f, ff),
+    from the current ``(k, b, c)`` (frozen parameters keep them).
 
-    Each ``update`` adds the sample to running sums and runs L-BFGS (``lbfgs_minimize``)
-    on J(z) = sum_window (F_i - k x_i - b xdot_i [- c])^2, starting from the previous z.
-    J and its gradient cost O(1) per evaluation whatever the window (sums of phi phi^T,
-    phi F, F^2; a finite window subtracts the sample leaving a ring buffer and re-sums the
-    buffer once per wrap against rounding drift).
+    Returns ``(k, b, c, free_k, var_k, nf, cost)``: the new estimate (the old one where the
+    solve is not finite), whether k was free, ``[A_ff^-1]_kk`` (the trust rule's variance
+    factor), the number of free parameters and the cost at the new estimate. Elementwise:
+    floats, or arrays of one shape (every sum, estimate and flag)."""
+    w = xp.where
+    n = s.n
+    a00, a01, a02, a11, a12 = s.xx, s.xv, s.x, s.vv, s.v
+    r0, r1, r2 = s.xf, s.vf, s.f
+    fk = (a00 > MIN_INFO) & informed_k
+    if offset:
+        mean = s.x / n
+        fk = fk & (n >= 2) & (a00 / n - mean * mean >= gate_x * gate_x)
+    fb = (a11 > MIN_INFO) & (a11 >= n * gate_xdot * gate_xdot) & informed_b
+    fc = offset
+    # frozen rows: identities, their contributions on the right-hand side
+    q0 = w(fk, r0 - w(fb, 0.0, a01 * b) - w(fc, 0.0, a02 * c), k)
+    q1 = w(fb, r1 - w(fk, 0.0, a01 * k) - w(fc, 0.0, a12 * c), b)
+    q2 = w(fc, r2 - w(fk, 0.0, a02 * k) - w(fb, 0.0, a12 * b), c)
+    d0 = 1.0 / xp.sqrt(w(fk, a00, 1.0))
+    d1 = 1.0 / xp.sqrt(w(fb, a11, 1.0))
+    d2 = 1.0 / xp.sqrt(w(fc, n, 1.0))
+    c01 = w(fk & fb, a01 * d0 * d1, 0.0)
+    c02 = w(fk & fc, a02 * d0 * d2, 0.0)
+    c12 = w(fb & fc, a12 * d1 * d2, 0.0)
+    y0, y1, y2 = q0 * d0, q1 * d1, q2 * d2
+    # the ridge only where the scaled system is (numerically) singular
+    det1 = 1.0 - c01 * c01 - c02 * c02 - c12 * c12 + 2.0 * c01 * c02 * c12
+    e = w(det1 > SINGULAR, 1.0, 1.0 + RIDGE)
+    # cofactors of the scaled, ridged symmetric matrix (diagonal e)
+    m00 = e * e - c12 * c12
+    m01 = c02 * c12 - c01 * e
+    m02 = c01 * c12 - c02 * e
+    m11 = e * e - c02 * c02
+    m12 = c01 * c02 - c12 * e
+    m22 = e * e - c01 * c01
+    det = e * m00 + c01 * m01 + c02 * m02
+    kn = d0 * (m00 * y0 + m01 * y1 + m02 * y2) / det
+    bn = d1 * (m01 * y0 + m11 * y1 + m12 * y2) / det
+    cn = d2 * (m02 * y0 + m12 * y1 + m22 * y2) / det
+    ok = xp.isfinite(kn) & xp.isfinite(bn) & xp.isfinite(cn)
+    k, b, c = w(ok, kn, k), w(ok, bn, b), w(ok, cn, c)
+    var_k = d0 * d0 * m00 / det
+    cost = s.ff - 2.0 * (k * r0 + b * r1 + c * r2) + k * k * a00 + b * b * a11 \
+        + c * c * n + 2.0 * (k * b * a01 + k * c * a02 + b * c * a12)
+    nf = w(fk, 1, 0) + w(fb, 1, 0) + w(fc, 1, 0)
+    return k, b, c, fk & ok, var_k, nf, xp.maximum(cost, 0.0)
 
-    Scaling: the optimisation runs in u_j = z_j sqrt(A_jj) (A = sum phi phi^T over the
-    window), i.e. preconditioned by the diagonal of the Hessian 2A; the scaled Hessian
-    is 2C with C the correlation matrix of the regressors, so its conditioning no longer
-    depends on x ~ 1e-3 m versus xdot ~ 1e-2 m/s versus k ~ 1e4. H0 = 0.5 I (the exact
-    inverse of the scaled Hessian's diagonal) while the memory is empty.
 
-    epsilon [N] is compared against ||grad_u J||_2, the gradient in these scaled
-    variables: component j is 2 sum(phi_j r_i) / sqrt(sum phi_j^2) with residuals r_i, a
-    force (|component| <= 2 sqrt(J)). At termination the optimisation error is at most
-    epsilon / (2 lambda_min(C)) in scaled units, while the statistical error of the fit is
-    ~sigma_F sqrt([C^-1]_jj) in the same units: epsilon << 2 sigma_F makes the
-    optimisation error negligible against the noise, whatever the sample count. The
-    paper's 1e-3 (simulation) is; its 0.1 (balloon) and 1 (plate) leave an optimisation
-    error comparable to or larger than a 0.05 N sensor's statistical error.
+@elementwise
+def trust_now(k, var_k, cost, n, nf, free_k, trust_samples: int, trust_rel: float,
+              noise_floor: float, xp: Elementwise = SCALAR):
+    """The trust rule on one fit (``semiactive.estimation.estimate``): k estimated, at least
+    ``trust_samples`` samples and more than free parameters, and the 95 % half-width of k,
+    ``Z95 sqrt(s^2 var_k)`` with ``s^2 = max(cost / (n - nf), noise_floor^2)``, within
+    ``trust_rel`` of k. Elementwise."""
+    enough = free_k & (n >= trust_samples) & (n > nf)
+    dof = xp.maximum(n - nf, 1)
+    s2 = xp.maximum(cost / dof, noise_floor * noise_floor)
+    half = Z95 * xp.sqrt(xp.maximum(s2 * var_k, 0.0))
+    return enough & xp.isfinite(k) & (k > 0.0) & (half <= trust_rel * k)
 
-    Memory: with ``keep_memory`` the curvature pairs survive between samples; the y of a
-    stored step s is re-evaluated on the current cost (y = grad J(z + s) - grad J(z) =
-    2 A s, O(1) from the sums), as the overlap pairs of multi-batch L-BFGS (Berahas &
-    Takac 2020), so that one iteration usually suffices per sample. Pairs with
-    y.s <= 0 are skipped (refreshed pairs also when y.s <= 1e-12 |s| |y|, zero to
-    rounding). The line search is strong Wolfe (``wolfe_line_search``) with
-    delta1 (sufficient decrease, eq. 30) and delta2 (curvature, eq. 31).
 
-    Excitation gating (window = all samples since reset when ``window=0``): b is
-    estimated only while (a) the window's rms velocity sqrt(sum xdot^2 / n) >=
-    ``gate_xdot`` and (b) for a finite window of >= 2 samples, the window's conditional
-    information about b, 1 / [A^-1]_bb, is >= ``gate_fraction`` times the largest value
-    it has had since reset. Otherwise b is frozen at its current value and only k (, c)
-    are fitted with b fixed. With ``offset``, k is likewise frozen while the window's
-    standard deviation of x is below ``gate_x`` or its conditional information fails (b)
-    (steady contact cannot separate k from c). (a) keeps regressor noise from
-    attenuating b (set gate_xdot a few times above the velocity noise; a central
-    difference of position noise sigma_x at rate f_s has sigma_v = 0.71 sigma_x f_s);
-    (b) keeps the estimate from the best-excited window once the transient has left it
-    (it is vacuous for window=0, whose information never decreases). A frozen b is
-    re-estimated when a new transient brings the information back.
+class WindowedEstimator(EstimatorBase):
+    """The windowed least-squares estimate of one trial (module docstring).
 
     Args (units):
         z0: initial [k N/m, b N s/m(, c N)].
-        delta1, delta2: Wolfe constants, 0 < delta1 <= delta2 < 1 (paper: 0.1, 0.5).
-        epsilon: scaled-gradient tolerance [N] (above).
-        window: 0 = all samples since reset; N = the last N samples; 1 = a single-sample
-            cost in scaled variables (rank one: its minimiser is a line, never trusted; the
-            paper's Algorithm 1 as written is ``semiactive.estimation.paper``).
-        memory: L-BFGS pairs kept. max_iterations: per sample.
-        offset: also estimate c = -k x0. gate_xdot [m/s], gate_x [m], gate_fraction:
-            gating above.
-        step0: initial step length gamma_0. trust_samples, trust_rel, noise_floor [N]:
-            trust rule (module docstring). keep_memory: as above.
+        window: 0 = all samples since reset; N = the last N samples (a ring buffer, re-summed
+            once per wrap against rounding drift); 1 = a single-sample cost (rank one: never
+            trusted; the paper's Algorithm 1 as written is ``semiactive.estimation.paper``).
+        offset: also estimate c = -k x0. gate_xdot [m/s], gate_x [m], gate_fraction: gating.
+        trust_samples, trust_rel, noise_floor [N]: trust rule.
     """
 
     def __init__(
         self,
         z0: Sequence[float] = (1000.0, 0.0),
-        delta1: float = 0.1,
-        delta2: float = 0.5,
-        epsilon: float = 1e-3,
         window: int = 0,
-        memory: int = 5,
-        max_iterations: int = 20,
         offset: bool = False,
         gate_xdot: float = 2e-3,
         gate_x: float = 5e-5,
         gate_fraction: float = 0.5,
-        step0: float = 1.0,
         trust_samples: int = TRUST_SAMPLES,
         trust_rel: float = TRUST_REL,
         noise_floor: float = NOISE_FLOOR,
-        keep_memory: bool = True,
     ) -> None:
-        if not 0.0 < delta1 <= delta2 < 1.0:
-            raise ValueError("need 0 < delta1 <= delta2 < 1")
-        if not epsilon > 0.0:
-            raise ValueError("epsilon must be > 0")
-        if window < 0 or memory < 0 or max_iterations < 0:
-            raise ValueError("window, memory, max_iterations must be >= 0")
+        if window < 0:
+            raise ValueError("window must be >= 0")
         self._z0 = check_z0(z0, offset)
-        self.delta1, self.delta2, self.epsilon = float(delta1), float(delta2), float(epsilon)
-        self.window, self.memory, self.max_iterations = int(window), int(memory), max_iterations
+        self.window = int(window)
         self.offset = offset
         self.gate_xdot, self.gate_x = float(gate_xdot), float(gate_x)
         self.gate_fraction = float(gate_fraction)
-        self.step0 = float(step0)
         self.trust_samples, self.trust_rel = int(trust_samples), float(trust_rel)
         self.noise_floor = float(noise_floor)
-        self.keep_memory = keep_memory
         self._sums = RunningSums(offset)
         self.reset()
 
@@ -131,13 +174,10 @@ class LbfgsEstimator(EstimatorBase):
         self._sums.clear()
         self._ring: list[tuple[float, float, float]] = []
         self._head = 0
-        self._z = list(self._z0)
-        self._mem: list[list[float]] = []  # raw steps s (length p), oldest first
+        self._z = list(self._z0) + ([0.0] if not self.offset else [])
         self._samples = 0
         self._trusted = False
         self._best_info = [0.0, 0.0]
-        self.iterations = 0  # L-BFGS iterations in the last update (diagnostic)
-        self.b_free = False  # b estimated in the last update (diagnostic)
         self._est = make_estimate(self._z, self.offset, 0, False)
 
     def _push(self, x: float, v: float, f: float) -> None:
@@ -173,146 +213,74 @@ class LbfgsEstimator(EstimatorBase):
             self._best_info[j] = info
         return info >= self.gate_fraction * best
 
-    def _free(self) -> list[int]:
-        s = self._sums
-        n = s.n
-        free = []
-        if s.xx > MIN_INFO:
-            if not self.offset:
-                free.append(0)
-            elif n >= 2:
-                mean = s.x / n
-                if s.xx / n - mean * mean >= self.gate_x * self.gate_x and self._informed(0):
-                    free.append(0)
-        if s.vv > MIN_INFO and s.vv >= n * self.gate_xdot * self.gate_xdot and self._informed(1):
-            free.append(1)
-        if self.offset:
-            free.append(2)
-        return free
-
     def _add(self, x: float, xdot: float, force: float) -> Estimate:
         self._samples += 1
         self._push(float(x), float(xdot), float(force))
-        free = self._free()
-        self.b_free = 1 in free
-        self.iterations = 0
-        if free:
-            self._solve(free)
-        if not self._trusted and 0 in free:
-            self._trusted = self._trust(free)
+        s = self._sums
+        k, b, c = self._z
+        k, b, c, free_k, var_k, nf, cost = windowed_fit.scalar(
+            s, k, b, c, self.offset, self.gate_x, self.gate_xdot, self._informed(0),
+            self._informed(1))
+        self._z = [k, b, c]
+        if not self._trusted:
+            self._trusted = trust_now.scalar(k, var_k, cost, s.n, nf, free_k,
+                                             self.trust_samples, self.trust_rel,
+                                             self.noise_floor)
         self._est = make_estimate(self._z, self.offset, self._samples, self._trusted)
         return self._est
 
-    def _solve(self, free: list[int]) -> None:
-        a = self._sums.matrix()
-        rv = self._sums.vector()
-        z = self._z
-        p = len(z)
-        nf = len(free)
-        dsc = [1.0 / math.sqrt(a[j][j]) for j in free]  # z_j = dsc * u_j
-        # half-gradient at the warm start, free rows: A z - r
-        q = []
-        for i, j in enumerate(free):
-            row = a[j]
-            acc = -rv[j]
-            for m in range(p):
-                acc += row[m] * z[m]
-            q.append(acc * dsc[i])
-        qm = [
-            [a[fi][fj] * dsc[i] * dsc[k] for k, fj in enumerate(free)] for i, fi in enumerate(free)
-        ]
-        g0 = tuple([2.0 * v for v in q])
-        eps = self.epsilon
-        if dot(g0, g0) < eps * eps:
-            return
 
-        # J(z_ref + D u) - J(z_ref) = u.(2q + Q u);  grad_u = 2 (q + Q u)
-        if nf == 1:
-            q0, c00 = q[0], qm[0][0]
+class WindowedBatch:
+    """:class:`WindowedEstimator` for N trials at once (``window = 0``, the batch simulator):
+    running sums, estimate and trust per trial as arrays; :meth:`update` adds one sample to
+    the trials in ``mask`` and refits them with :func:`windowed_fit`, the same code the one
+    trial runs. ``k``, ``b``, ``x0``, ``trusted`` hold the current estimates (N,)."""
 
-            def fun(u: Sequence[float]) -> tuple[float, tuple[float, ...]]:
-                h = c00 * u[0]
-                return u[0] * (2.0 * q0 + h), (2.0 * (q0 + h),)
-        elif nf == 2:
-            q0, q1 = q
-            (c00, c01), (_, c11) = qm
+    def __init__(self, n: int, z0: Sequence[float], offset: bool, gate_xdot: float = 2e-3,
+                 gate_x: float = 5e-5, trust_samples: int = TRUST_SAMPLES,
+                 trust_rel: float = TRUST_REL, noise_floor: float = NOISE_FLOOR) -> None:
+        z = check_z0(z0, offset) + ([0.0] if not offset else [])
+        self.offset = offset
+        self.gate_xdot, self.gate_x = gate_xdot, gate_x
+        self.trust = (int(trust_samples), float(trust_rel), float(noise_floor))
+        self.sums = RunningSums(offset, n)
+        self.z = [np.full(n, v) for v in z]
+        self.samples = np.zeros(n, dtype=np.int64)
+        self.trusted = np.zeros(n, dtype=bool)
 
-            def fun(u: Sequence[float]) -> tuple[float, tuple[float, ...]]:
-                u0, u1 = u
-                h0 = c00 * u0 + c01 * u1
-                h1 = c01 * u0 + c11 * u1
-                return (
-                    u0 * (2.0 * q0 + h0) + u1 * (2.0 * q1 + h1),
-                    (2.0 * (q0 + h0), 2.0 * (q1 + h1)),
-                )
-        else:
+    @classmethod
+    def like(cls, est: WindowedEstimator, n: int) -> WindowedBatch:
+        """The batch form of ``est`` (its settings; ``window`` must be 0)."""
+        if est.window != 0:
+            raise ValueError("the batch form of the windowed estimator needs learning.window 0")
+        return cls(n, est._z0[:3 if est.offset else 2], est.offset, est.gate_xdot, est.gate_x,
+                   est.trust_samples, est.trust_rel, est.noise_floor)
 
-            def fun(u: Sequence[float]) -> tuple[float, tuple[float, ...]]:
-                h = [dot(row, u) for row in qm]
-                return (
-                    sum(u[i] * (2.0 * q[i] + h[i]) for i in range(nf)),
-                    tuple([2.0 * (q[i] + h[i]) for i in range(nf)]),
-                )
+    def update(self, mask: np.ndarray, x: np.ndarray, xdot: np.ndarray, force: np.ndarray
+               ) -> None:
+        """Add the sample (x [m], xdot [m/s], force [N]) of each trial in ``mask``."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mask = mask & (abs(x) <= MAX_ABS_X) & (abs(xdot) <= MAX_ABS_XDOT) \
+                & (abs(force) <= MAX_ABS_FORCE)
+            add_sample(self.sums, mask, x, xdot, force, 1.0, ARRAY)
+            self.samples += mask
+            s = self.sums
+            k, b, c = self.z
+            kn, bn, cn, free_k, var_k, nf, cost = windowed_fit(
+                s, k, b, c, self.offset, self.gate_x, self.gate_xdot, True, True, ARRAY)
+            self.z = [np.where(mask, kn, k), np.where(mask, bn, b), np.where(mask, cn, c)]
+            now = trust_now(kn, var_k, cost, s.n, nf, free_k, *self.trust, ARRAY)
+            self.trusted |= mask & now
 
-        pairs = []
-        if self.keep_memory and nf == 2:
-            f0_, f1_ = free
-            d0, d1 = dsc
-            for s_raw in self._mem:
-                u0, u1 = s_raw[f0_] / d0, s_raw[f1_] / d1
-                y0 = 2.0 * (c00 * u0 + c01 * u1)
-                y1 = 2.0 * (c01 * u0 + c11 * u1)
-                ys = u0 * y0 + u1 * y1
-                if ys > 1e-12 * math.sqrt((u0 * u0 + u1 * u1) * (y0 * y0 + y1 * y1)):
-                    pairs.append(((u0, u1), (y0, y1)))
-        elif self.keep_memory:
-            for s_raw in self._mem:
-                su = tuple([s_raw[j] / dsc[i] for i, j in enumerate(free)])
-                y = tuple([2.0 * dot(row, su) for row in qm])
-                if dot(su, y) > 1e-12 * math.sqrt(dot(su, su) * dot(y, y)):
-                    pairs.append((su, y))
-        res = lbfgs_minimize(
-            fun,
-            (0.0,) * nf,
-            self.delta1,
-            self.delta2,
-            eps,
-            self.memory,
-            self.max_iterations,
-            pairs,
-            0.5,
-            self.step0,
-            0.0,
-            g0,
-        )
-        self.iterations = res.iterations
-        znew = list(z)
-        for i, j in enumerate(free):
-            znew[j] = z[j] + dsc[i] * res.x[i]
-        if all(math.isfinite(v) for v in znew):
-            self._z = znew
-            if self.keep_memory:
-                mem = []
-                for su, _ in res.pairs:
-                    s_raw = [0.0] * p
-                    for i, j in enumerate(free):
-                        s_raw[j] = su[i] * dsc[i]
-                    mem.append(s_raw)
-                self._mem = mem
-        else:  # pragma: no cover - guarded by sample limits
-            self._mem = []
+    @property
+    def k(self) -> np.ndarray:
+        return self.z[0]
 
-    def _trust(self, free: list[int]) -> bool:
-        s = self._sums
-        n = s.n
-        nf = len(free)
-        if n < self.trust_samples or n <= nf:
-            return False
-        a = s.matrix()
-        af = [[a[i][j] for j in free] for i in free]
-        sol = spd_solve(af, [0.0] * nf)
-        if sol is None:
-            return False
-        s2 = max(s.cost(self._z) / (n - nf), self.noise_floor**2)
-        return ratio_ok(self._z[0], s2 * sol[1][0], self.trust_rel)
-
+    @property
+    def x0(self) -> np.ndarray:
+        """The surface offset estimate -c/k [m] (0 where not estimated or not finite)."""
+        if not self.offset:
+            return np.zeros_like(self.z[0])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            x0 = -self.z[2] / self.z[0]
+        return np.where(np.isfinite(x0), x0, 0.0)
