@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from semiactive.numeric.elementwise import SCALAR, Elementwise, elementwise
 
@@ -50,9 +51,9 @@ NO_RETRACT = frozenset({PROTECTIVE_STOP, ROBOT_DISCONNECTED, FORCE_LIMIT, INTERN
                         SENSOR_INVALID, SENSOR_STALE, WORKSPACE, OVERRUN, SPEED_LIMIT})
 
 
-@dataclass(frozen=True)
-class Measurement:
-    """One control cycle's view of the world, on the contact axis.
+class Measurement(NamedTuple):
+    """One control cycle's view of the world, on the contact axis (immutable; a tuple, cheap
+    to make every cycle).
 
     t: cycle time [s] on the trial's monotonic clock; s: TCP travel from the start pose along
     the axis [m] (positive toward the surface); sdot: its rate [m/s] (reported TCP speed);

@@ -25,8 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 __all__ = [
     "MAX_ABS_FORCE",
@@ -67,9 +66,9 @@ TRUSTED_HELP = (
 """``Estimate.trusted`` in one line, for command help and reports (default trust rule)."""
 
 
-@dataclass(frozen=True, slots=True)
-class Estimate:
-    """One estimate of the environment impedance."""
+class Estimate(NamedTuple):
+    """One estimate of the environment impedance (immutable; a tuple, cheap to make every
+    cycle)."""
 
     k: float
     """Stiffness estimate [N/m] (nan when no estimate exists yet, ``BatchLeastSquares`` only)."""

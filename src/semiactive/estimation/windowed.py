@@ -72,10 +72,10 @@ def windowed_fit(s, k, b, c, offset: bool, gate_x: float, gate_xdot: float, info
     (:class:`~semiactive.estimation.lsq.RunningSums`: n, xx, xv, vv, x, v, xf, vf, f, ff),
     from the current ``(k, b, c)`` (frozen parameters keep them).
 
-    Returns ``(k, b, c, free_k, var_k, nf, cost)``: the new estimate (the old one where the
-    solve is not finite), whether k was free, ``[A_ff^-1]_kk`` (the trust rule's variance
-    factor), the number of free parameters and the cost at the new estimate. Elementwise:
-    floats, or arrays of one shape (every sum, estimate and flag)."""
+    Returns ``(k, b, c, free_k, var_k, nf)``: the new estimate (the old one where the solve
+    is not finite), whether k was free, ``[A_ff^-1]_kk`` (the trust rule's variance factor)
+    and the number of free parameters. Elementwise: floats, or arrays of one shape (every
+    sum, estimate and flag)."""
     w = xp.where
     n = s.n
     a00, a01, a02, a11, a12 = s.xx, s.xv, s.x, s.vv, s.v
@@ -114,19 +114,22 @@ def windowed_fit(s, k, b, c, offset: bool, gate_x: float, gate_xdot: float, info
     ok = xp.isfinite(kn) & xp.isfinite(bn) & xp.isfinite(cn)
     k, b, c = w(ok, kn, k), w(ok, bn, b), w(ok, cn, c)
     var_k = d0 * d0 * m00 / det
-    cost = s.ff - 2.0 * (k * r0 + b * r1 + c * r2) + k * k * a00 + b * b * a11 \
-        + c * c * n + 2.0 * (k * b * a01 + k * c * a02 + b * c * a12)
     nf = w(fk, 1, 0) + w(fb, 1, 0) + w(fc, 1, 0)
-    return k, b, c, fk & ok, var_k, nf, xp.maximum(cost, 0.0)
+    return k, b, c, fk & ok, var_k, nf
 
 
 @elementwise
-def trust_now(k, var_k, cost, n, nf, free_k, trust_samples: int, trust_rel: float,
+def trust_now(s, k, b, c, var_k, nf, free_k, trust_samples: int, trust_rel: float,
               noise_floor: float, xp: Elementwise = SCALAR):
-    """The trust rule on one fit (``semiactive.estimation.estimate``): k estimated, at least
-    ``trust_samples`` samples and more than free parameters, and the 95 % half-width of k,
-    ``Z95 sqrt(s^2 var_k)`` with ``s^2 = max(cost / (n - nf), noise_floor^2)``, within
-    ``trust_rel`` of k. Elementwise."""
+    """The trust rule on one fit (``semiactive.estimation.estimate``) of the sums ``s``: k
+    estimated, at least ``trust_samples`` samples and more than free parameters, and the 95 %
+    half-width of k, ``Z95 sqrt(s^2 var_k)`` with ``s^2 = max(J(z) / (n - nf),
+    noise_floor^2)`` (J the windowed cost at the fit), within ``trust_rel`` of k.
+    Elementwise."""
+    n = s.n
+    cost = s.ff - 2.0 * (k * s.xf + b * s.vf + c * s.f) + k * k * s.xx + b * b * s.vv \
+        + c * c * n + 2.0 * (k * b * s.xv + k * c * s.x + b * c * s.v)
+    cost = xp.maximum(cost, 0.0)
     enough = free_k & (n >= trust_samples) & (n > nf)
     dof = xp.maximum(n - nf, 1)
     s2 = xp.maximum(cost / dof, noise_floor * noise_floor)
@@ -218,12 +221,12 @@ class WindowedEstimator(EstimatorBase):
         self._push(float(x), float(xdot), float(force))
         s = self._sums
         k, b, c = self._z
-        k, b, c, free_k, var_k, nf, cost = windowed_fit.scalar(
+        k, b, c, free_k, var_k, nf = windowed_fit.scalar(
             s, k, b, c, self.offset, self.gate_x, self.gate_xdot, self._informed(0),
             self._informed(1))
         self._z = [k, b, c]
         if not self._trusted:
-            self._trusted = trust_now.scalar(k, var_k, cost, s.n, nf, free_k,
+            self._trusted = trust_now.scalar(s, k, b, c, var_k, nf, free_k,
                                              self.trust_samples, self.trust_rel,
                                              self.noise_floor)
         self._est = make_estimate(self._z, self.offset, self._samples, self._trusted)
@@ -266,10 +269,10 @@ class WindowedBatch:
             self.samples += mask
             s = self.sums
             k, b, c = self.z
-            kn, bn, cn, free_k, var_k, nf, cost = windowed_fit(
+            kn, bn, cn, free_k, var_k, nf = windowed_fit(
                 s, k, b, c, self.offset, self.gate_x, self.gate_xdot, True, True, ARRAY)
             self.z = [np.where(mask, kn, k), np.where(mask, bn, b), np.where(mask, cn, c)]
-            now = trust_now(kn, var_k, cost, s.n, nf, free_k, *self.trust, ARRAY)
+            now = trust_now(s, kn, bn, cn, var_k, nf, free_k, *self.trust, ARRAY)
             self.trusted |= mask & now
 
     @property

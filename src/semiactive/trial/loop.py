@@ -77,16 +77,24 @@ class RowSink:
 
 
 class ListSink(RowSink):
-    """Rows kept in memory (simulation)."""
+    """Rows kept in memory (simulation): one flat array of doubles, 8 bytes per value."""
 
     def __init__(self) -> None:
-        self.rows: list[list[float]] = []
+        self.data = array("d")
+        self.width = 0
 
     def write(self, row: list[float]) -> None:
-        self.rows.append(row)
+        self.width = len(row)
+        self.data.extend(row)
 
     def close(self) -> None:
         pass
+
+    @property
+    def rows(self) -> list[list[float]]:
+        """The rows as lists (a copy)."""
+        w = self.width
+        return [self.data[i:i + w].tolist() for i in range(0, len(self.data), w)] if w else []
 
 
 @dataclass

@@ -64,19 +64,27 @@ class SimState:
 
 @dataclass
 class SimResult:
-    """rows: one list per cycle in :data:`semiactive.trial.recorder.COLUMNS` order;
-    stop_reason; step_ns: pipeline time per cycle [ns]; truth: what the plant was;
+    """table: one row per cycle in :data:`semiactive.trial.recorder.COLUMNS` order (n, columns)
+    float64; stop_reason; step_ns: pipeline time per cycle [ns]; truth: what the plant was;
     outcome: the loop's :class:`~semiactive.trial.loop.LoopOutcome`."""
 
-    rows: list[list[float]]
+    table: np.ndarray
     stop_reason: str | None
     step_ns: list[int]
     truth: dict = field(default_factory=dict)
     outcome: LoopOutcome | None = None
 
+    @property
+    def rows(self) -> list[list[float]]:
+        """The rows as lists (a copy)."""
+        return self.table.tolist()
+
     def columns(self) -> dict[str, np.ndarray]:
-        arr = np.array(self.rows, dtype=float).reshape(-1, len(COLUMNS))
-        return {name: arr[:, i] for i, name in enumerate(COLUMNS)}
+        return {name: self.table[:, i] for i, name in enumerate(COLUMNS)}
+
+    def bytes_per_row(self) -> float:
+        """Bytes the record keeps per cycle."""
+        return self.table.nbytes / max(1, self.table.shape[0])
 
 
 def truth_stiffness(cfg: Config, stiffness: float | None = None) -> float:
@@ -324,7 +332,8 @@ def simulate(cfg: Config, seed: int | None = None, sensor_phase: float | None = 
     outcome = run_loop(cfg, world, world, world, sink, estimator, sim_force_delay(cfg))
     truth = dict(world.truth, stiffness=k_true)
     step_ns = [int(us * 1000.0) for us in outcome.step_us]
-    return SimResult(sink.rows, outcome.stop_reason, step_ns, truth, outcome)
+    table = np.frombuffer(sink.data, dtype=float).reshape(-1, len(COLUMNS))
+    return SimResult(table, outcome.stop_reason, step_ns, truth, outcome)
 
 
 def _circular_phase(times: np.ndarray, period: float) -> float:
