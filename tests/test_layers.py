@@ -65,9 +65,11 @@ def _modules() -> list[Path]:
     return sorted(p for p in SRC.rglob("*.py") if p.name != "__init__.py" or p.parent != SRC)
 
 
-def _imports(path: Path) -> list[tuple[int, str]]:
-    rel = path.relative_to(SRC.parent).with_suffix("")
-    package = list(rel.parts[:-1]) if path.name != "__init__.py" else list(rel.parts[:-1])
+def _imports(path: Path, src: Path = SRC) -> list[tuple[int, str]]:
+    """(line, module) of every import in ``path``, a module of the package tree ``src``
+    (relative imports resolved)."""
+    rel = path.relative_to(src.parent).with_suffix("")
+    package = list(rel.parts[:-1])
     out = []
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
@@ -81,8 +83,22 @@ def _imports(path: Path) -> list[tuple[int, str]]:
             out.append((node.lineno, mod))
             if mod == "semiactive":  # from semiactive import config
                 out += [(node.lineno, f"semiactive.{a.name}") for a in node.names
-                        if (SRC / a.name).is_dir() or (SRC / f"{a.name}.py").exists()]
+                        if (src / a.name).is_dir() or (src / f"{a.name}.py").exists()]
     return out
+
+
+def upward_imports(path: Path, src: Path = SRC) -> list[str]:
+    """The checker: the imports of ``path`` (a module under ``src``) that point up the
+    layers, as ``line N: module`` (the known debt excepted)."""
+    own = _top(".".join(path.relative_to(src.parent).with_suffix("").parts))
+    wrong = []
+    for line, mod in _imports(path, src):
+        top = _top(mod)
+        if top is None or own is None or top == own:
+            continue
+        if _rank(top) < _rank(own) and (str(path.relative_to(src)), mod) not in UPWARD_DEBT:
+            wrong.append(f"line {line}: {mod}")
+    return wrong
 
 
 def test_every_top_level_package_has_a_layer():
@@ -94,28 +110,29 @@ def test_every_top_level_package_has_a_layer():
 
 @pytest.mark.parametrize("path", _modules(), ids=lambda p: str(p.relative_to(SRC)))
 def test_imports_point_down_the_layers(path: Path):
-    own = _top(".".join(path.relative_to(SRC.parent).with_suffix("").parts))
-    wrong = []
-    for line, mod in _imports(path):
-        top = _top(mod)
-        if top is None or own is None or top == own:
-            continue
-        if _rank(top) < _rank(own) and (str(path.relative_to(SRC)), mod) not in UPWARD_DEBT:
-            wrong.append(f"line {line}: {mod}")
-    assert not wrong, f"{path.relative_to(SRC)} ({own}) imports upward: {wrong}"
+    wrong = upward_imports(path)
+    assert not wrong, f"{path.relative_to(SRC)} imports upward: {wrong}"
 
 
-def test_the_checker_sees_a_wrong_way_import(tmp_path):
-    """The contract check itself: a core module importing a world is caught."""
-    bad = tmp_path / "bad.py"
-    bad.write_text("from semiactive.worlds.sim import simulate\n")
-    mods = [m for _, m in _imports_from_text(bad.read_text())]
-    assert _rank(_top(mods[0])) < _rank("core")
-
-
-def _imports_from_text(text: str) -> list[tuple[int, str]]:
-    return [(n.lineno, n.module) for n in ast.walk(ast.parse(text))
-            if isinstance(n, ast.ImportFrom)]
+@pytest.mark.parametrize("text", [
+    "from semiactive.worlds.sim import simulate\n",
+    "def f():\n    import semiactive.trial.loop\n",           # a lazy import counts
+    "from ..worlds import sim\n",                               # relative
+    "from semiactive import analysis\n",                        # a package by name
+])
+def test_the_checker_sees_a_wrong_way_import(tmp_path, text):
+    """The checker itself, on a package tree like ours: a core module importing a higher
+    layer is caught, however the import is written; the same module importing downward is
+    not."""
+    src = tmp_path / "semiactive"
+    for pkg in ("core", "worlds", "trial", "analysis", "estimation"):
+        (src / pkg).mkdir(parents=True)
+        (src / pkg / "__init__.py").write_text("")
+    bad = src / "core" / "bad.py"
+    bad.write_text(text)
+    assert len(upward_imports(bad, src)) == 1
+    bad.write_text("from semiactive.estimation import build\nfrom . import cycle\n")
+    assert upward_imports(bad, src) == []
 
 
 @pytest.mark.parametrize("path", _modules(), ids=lambda p: str(p.relative_to(SRC)))
