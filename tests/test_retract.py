@@ -12,8 +12,9 @@ from pathlib import Path
 
 from semiactive import config
 from semiactive.core.pipeline import PHASE_RETRACT
+from semiactive.core.timing import RemoteClock
 from semiactive.estimation.build import build_estimator
-from semiactive.trial.loop import RETRACT_RESTARTS, ListSink, LoopOutcome, _retract
+from semiactive.trial.loop import RETRACT_RESTARTS, ListSink, LoopOutcome, Trial, _retract
 from semiactive.trial.meter import Meter
 from semiactive.trial.recorder import INDEX
 
@@ -81,7 +82,7 @@ class Robot:
                      [0.0, 0.0, -self.v, 0.0, 0.0, 0.0], program_running=self.running,
                      protective_stop=self.protective)
 
-    def send(self, twist, f_c: float) -> bool:
+    def send(self, twist) -> bool:
         """speedL(twist), base frame; the balloon's axis is -z, so the axis speed is -vz."""
         self._advance()
         self.sends += 1
@@ -133,8 +134,8 @@ def _retract_with(robot: Robot, clock: Clock):
     cfg = config.load(BALLOON, [])
     meter = Meter(cfg, [0.0] * 6, 0.0, 0.0)
     rec = ListSink()
-    why = _retract(cfg, robot, Sensor(clock), clock, rec, meter, build_estimator(cfg),
-                   lambda: 1, LoopOutcome(), lambda: None)
+    why = _retract(Trial(cfg, robot, Sensor(clock), clock, rec, meter, RemoteClock(),
+                         build_estimator(cfg), lambda: 1, out=LoopOutcome()))
     return why, rec.rows
 
 

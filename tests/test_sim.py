@@ -29,12 +29,28 @@ def test_lbfgs_learns_balloon_stiffness_within_5_percent():
 
 
 def test_semi_active_damping_cuts_overshoot_on_balloon():
-    # explicit step: 0.59 of b_f = 50's overshoot at seed 1; semi-implicit 0.61 (the integrator
-    # table in docs/paper-reproduction.md compares both over seeds)
-    ex = ["learning.method=known", "controller.integrator=explicit"]
-    _, _, with_sa = run("balloon", ex)
-    _, _, without = run("balloon", ex + ["controller.lambda=0"])
-    assert with_sa["overshoot_pct"] < 0.6 * without["overshoot_pct"]
+    """Semi-active damping (shipped lambda = 9e5, bv_max = 300) against the same b_f = 100 with
+    lambda = 0, on the default config/balloon.yaml (semi-implicit step), the damping law
+    isolated from learning (learning.method=known), seeds 1-4 (sensor and robot-tick phases,
+    noise). Measured (seeds 0-8): overshoot 5.7-7.8 % against 47.8-57.0 %, ratio 0.115-0.139
+    (seeds 1-4: 0.119, 0.123, 0.117, 0.132). Bound: the ratio below 0.25 at every seed, about
+    twice the worst seen, so it fails if semi-active damping stops cutting the overshoot by
+    at least a factor 4; and lambda = 0 must still overshoot over 40 % (else the comparison
+    says nothing)."""
+    ratios = []
+    for seed in (1, 2, 3, 4):
+        pct = []
+        for extra in ([], ["controller.lambda=0"]):
+            cfg = load("config/balloon.yaml", ["learning.method=known", *extra])
+            assert cfg.controller.integrator == "semi-implicit"
+            res = simulate(cfg, seed=seed)
+            assert res.stop_reason == "completed"
+            pct.append(trial_metrics(res.columns(), cfg.controller.force_setpoint)
+                       ["overshoot_pct"])
+        with_sa, without = pct
+        assert without > 40.0, (seed, without)
+        ratios.append(with_sa / without)
+    assert max(ratios) < 0.25, ratios
 
 
 def test_surface_is_detected_not_given():

@@ -57,7 +57,7 @@ from semiactive.estimation.build import build_estimator
 from semiactive.estimation.setpoint import SetPoint, set_point_of
 from semiactive.estimation.windowed import WindowedBatch, WindowedEstimator
 from semiactive.numeric.elementwise import ARRAY
-from semiactive.trial.loop import LoopOutcome, tare, trial_time_bound
+from semiactive.trial.loop import LoopOutcome, Trial, tare, trial_time_bound
 from semiactive.trial.meter import Meter
 from semiactive.trial.metrics import hold_metrics
 from semiactive.worlds.sim import SimWorld, sim_force_delay, truth_stiffness
@@ -180,8 +180,8 @@ def simulate_batch(cfg: Config, lam, bf, bv_max, stiffness, transport_delay=None
     meter = Meter(cfg, np.asarray(start.pose)[:, 0], sim_force_delay(cfg), 0.0)
     rclock = RemoteClock()
     estimator = build_estimator(cfg, truth_stiffness=truth_stiffness(cfg))
-    refused = tare(cfg, world, world, world, _NoRows(), meter, rclock, estimator, lambda: 0,
-                   outcome, lambda: None, [0.0])
+    refused = tare(Trial(cfg, world, world, world, _NoRows(), meter, rclock, estimator,
+                         out=outcome))
     t_start = world.now()
     levels = ContactLevels.from_config(cfg, outcome.noise_sigma)
     gains = dataclasses.replace(gains_from_config(cfg), bf=bf, lam=lam,
@@ -209,7 +209,7 @@ def simulate_batch(cfg: Config, lam, bf, bv_max, stiffness, transport_delay=None
         now = world.now()
         state = world.read()
         s, sdot = meter.travel(state)
-        f, ft, ok, _, _ = meter.force(world.latest(), now)
+        f, ft, ok, _, _ = meter.force(world.latest(), now)  # a Reading
         t = now - outcome.t0
         aligner.push(rclock.update(state.timestamp, state.t_host) - outcome.t0, s, sdot)
         at = aligner.at(ft)

@@ -23,7 +23,7 @@ pushes into the surface.
     for every ``b >= 0``, so the update is monotone for any damping.
 
 Every function here is elementwise: floats or numpy arrays of equal shape (the batch
-simulator of :mod:`semiactive.analysis.tune` runs many gain sets through the same code).
+simulator, :mod:`semiactive.analysis.batch`, runs many gain sets through the same code).
 """
 
 from __future__ import annotations

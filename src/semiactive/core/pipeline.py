@@ -57,6 +57,8 @@ from semiactive.core.cycle import (
 )
 from semiactive.core.normal import NormalEstimator
 from semiactive.core.path import path_from_config
+from semiactive.core.sensor_check import Prediction, SensorCheck
+from semiactive.core.sensor_check import limits_from_config as check_limits
 from semiactive.core.slide import SlideMotion, SlideStep, tilt_ok
 from semiactive.core.supervisor import CODE, GO, REASON, Limits, Measurement, Supervisor
 from semiactive.core.timing import TimeAligner
@@ -107,10 +109,12 @@ class ContactPipeline:
     It is the :class:`~semiactive.core.cycle.CycleHooks` of its cycle: the detector's samples
     and surface fit, the estimator, and a slide's normal estimate and tangential motion."""
 
-    def __init__(self, cfg, estimator, start_time: float = 0.0, noise_sigma: float = 0.0
-                 ) -> None:
+    def __init__(self, cfg, estimator, start_time: float = 0.0, noise_sigma: float = 0.0,
+                 tcp_offset: float = 0.0) -> None:
         """``noise_sigma``: the tare's noise on the contact axis [N] (phase 0), which sets
-        the contact detector's level; ``start_time`` [s]: when the motion starts."""
+        the contact detector's level and the sensor check's; ``start_time`` [s]: when the
+        motion starts; ``tcp_offset`` [N]: the robot's own force estimate at the tare (the
+        sensor check compares changes from it)."""
         self.cfg = cfg
         self.period = 1.0 / cfg.trial.rate_hz
         # the configured gains; b_v capped where the integrator needs it (control.bv_limit,
@@ -134,6 +138,10 @@ class ContactPipeline:
                                 tc.surface_distance)
         self.t0 = start_time
         self.stop_reason: str | None = None
+        self.error: str | None = None  # why the sensor check stopped the trial
+        self.check = SensorCheck(cfg.controller.force_setpoint, noise_sigma,
+                                 check_limits(cfg), tcp_offset=tcp_offset)
+        self._slid = False
         axis = np.asarray(cfg.robot.axis, dtype=float)
         self.axis = axis / np.linalg.norm(axis)
         self.normal = self.axis.copy()
@@ -202,10 +210,36 @@ class ContactPipeline:
         cycle.scalar(st, self.params, self, SCALAR, m.t, m.s, m.sdot, m.force, force_ok, m.force_t,
               s_f, sdot_f, GO if pre is None else CODE[pre])
         reason = REASON[st.out_stop]
+        if reason is None and m.new_sample and st.phase != PHASE_DONE:
+            why = self._sensor_doubt(m, force_ok)
+            if why is not None:
+                self.error = f"sensor checked, not trusted: {why}"
+                self.stop(safety.SENSOR_INVALID)
+                return self._result(0.0, safety.SENSOR_INVALID, False, math.nan, m.s, 0.0,
+                                    0.0)
         if reason is not None and self.stop_reason is None:
             self.stop_reason = reason
         return self._result(st.out_v, reason, st.out_contact, st.out_x, st.out_x_d,
                             st.out_f_c, st.out_bv)
+
+    def _sensor_doubt(self, m: Measurement, force_ok: bool) -> str | None:
+        """The sensor check of a new sample (:class:`~semiactive.core.sensor_check.SensorCheck`:
+        a force step the motion cannot explain, a disagreement with the learned model or with
+        the robot's own force estimate) and the device's configuration: why the sensor is
+        not trusted, or None."""
+        if m.sensor_fault is not None:
+            return m.sensor_fault
+        if not force_ok:
+            return None
+        x_f, xdot_f = self.motion_at(m.force_t, m.s, m.sdot)
+        # once the tool has slid, the travel is no reliable depth (the surface under the
+        # tool moved): no model residual from then on
+        self._slid = self._slid or self.state.phase == PHASE_SLIDE
+        model = None if self._slid else Prediction.from_estimate(self.est)
+        if self.check.update(m.force, x_f, xdot_f, self.state.out_contact, model,
+                             m.robot_force) is not None:
+            return self.check.detail
+        return None
 
     # -- the hooks of the cycle -------------------------------------------------------------
     def record(self, mask, s_f: float, force: float) -> None:

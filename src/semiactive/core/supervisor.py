@@ -70,7 +70,11 @@ class Measurement(NamedTuple):
     process (an overrun) does not read as a silent sensor. ``position``, ``velocity``: the TCP
     position [m] and linear speed [m/s] (3,), base frame; ``force_vector``: the bias-free force
     on the tool (3,) [N], base frame (a slide trial's path and normal estimate; None: not
-    given).
+    given). ``robot_force``: the robot's own estimate of the contact force along the axis [N]
+    (its ``actual_TCP_force``; None: it has none); ``new_sample``: the force sample is one the
+    loop has not seen before (the sensor check judges each sample once);
+    ``sensor_fault``: why the sensor's device configuration no longer is what was set (None:
+    it is).
     """
 
     t: float
@@ -86,6 +90,9 @@ class Measurement(NamedTuple):
     position: tuple[float, float, float] | None = None
     velocity: tuple[float, float, float] | None = None
     force_vector: tuple[float, float, float] | None = None
+    robot_force: float | None = None
+    new_sample: bool = True
+    sensor_fault: str | None = None
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,8 @@ the same source with those operations inlined for floats, which the one-trial pa
 
 Only what the per-cycle functions need: ``where`` (both branches are evaluated: pure
 expressions only), ``minimum``, ``maximum``, ``not_``, ``any``, ``isnan``, ``isfinite``,
-``clip``, ``copysign``, ``sqrt``. Arithmetic and comparisons are the operators themselves,
+``clip``, ``copysign``, ``sqrt``, ``log``, ``exp``, ``floor``, ``index`` (to
+integers), ``take`` (a table's entries). Arithmetic and comparisons are the operators themselves,
 and ``abs`` is the builtin, which both kinds of number take; ``&`` and ``|`` on Python bools
 are bools, but ``~True`` is ``-2``: negate with ``not_``.
 """
@@ -56,6 +57,14 @@ class Elementwise:
 
     copysign = staticmethod(math.copysign)
     sqrt = staticmethod(math.sqrt)
+    log = staticmethod(math.log)
+    exp = staticmethod(math.exp)
+    floor = staticmethod(math.floor)
+    index = staticmethod(int)
+
+    @staticmethod
+    def take(table, i):
+        return table[i]
 
 
 class _Arrays(Elementwise):
@@ -74,6 +83,17 @@ class _Arrays(Elementwise):
     clip = staticmethod(np.clip)
     copysign = staticmethod(np.copysign)
     sqrt = staticmethod(np.sqrt)
+    log = staticmethod(np.log)
+    exp = staticmethod(np.exp)
+    floor = staticmethod(np.floor)
+
+    @staticmethod
+    def index(a):
+        return np.asarray(a).astype(np.int64)
+
+    @staticmethod
+    def take(table, i):
+        return np.take(np.asarray(table), i)
 
 
 SCALAR = Elementwise()

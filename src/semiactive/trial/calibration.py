@@ -129,8 +129,7 @@ def run_calibration(cfg, robot: RobotPort, clock: Clock, sensor: SensorPort | No
                 # stamped before the send: a stall of this host can only lengthen the
                 # measured delay, never shorten it (the delay is a safety-relevant input)
                 t_cmd = clock.now()
-                if reason is not None or not robot.send([a * cmd for a in axis] + [0.0] * 3,
-                                                          0.0):
+                if reason is not None or not robot.send([a * cmd for a in axis] + [0.0] * 3):
                     rec.stop_reason = reason or safety.ROBOT_DISCONNECTED
                     return rec
                 rec.cmd_t.append(t_cmd)

@@ -17,9 +17,10 @@ Sequence (every world):
    the world's sensor delay; robot state dated by its controller timestamp through
    :class:`~semiactive.core.timing.RemoteClock`), step the
    :class:`~semiactive.core.pipeline.ContactPipeline` (its contact level set by the tare's
-   noise), check the sensor (:class:`~semiactive.core.sensor_check.SensorCheck`: a force
-   step the motion cannot explain, a disagreement with the robot's own force estimate, a
-   changed device configuration), send the speed, record the row. A late
+   noise; the step also checks the sensor, :class:`~semiactive.core.sensor_check.SensorCheck`:
+   a force step the motion cannot explain, a disagreement with the learned model or the
+   robot's own force estimate, a changed device configuration), send the speed, record the
+   row. A late
    cycle is an overrun: counted, the deadline re-anchored (no burst to catch up), and judged
    by the supervisor.
 3. **Stop first**: every exit (done, supervisor stop, a failed command, an interrupt, an
@@ -31,6 +32,8 @@ Sequence (every world):
    (:func:`semiactive.trial.summary.summarise`).
 
 Pure of I/O except through the ports and the recorder; no sockets, files or signals here.
+:func:`run_loop` is the runner (tare, cycles, retract); they share one :class:`Trial`
+record.
 """
 
 from __future__ import annotations
@@ -46,18 +49,15 @@ from semiactive.core import supervisor as safety
 from semiactive.core.pipeline import (
     PHASE_DONE,
     PHASE_RETRACT,
-    PHASE_SLIDE,
     PHASE_STOPPED,
     PHASE_ZERO,
     ContactPipeline,
     retract_command,
 )
-from semiactive.core.sensor_check import Prediction, SensorCheck
-from semiactive.core.sensor_check import limits_from_config as check_limits
 from semiactive.core.supervisor import Measurement
 from semiactive.core.tare import phase0
 from semiactive.core.timing import RemoteClock
-from semiactive.trial.meter import ZERO_TWIST, Meter
+from semiactive.trial.meter import ZERO_TWIST, Meter, Reading
 from semiactive.trial.ports import Clock, RobotPort, SensorPort
 from semiactive.trial.rows import PlaceholderResult, trial_row
 
@@ -131,6 +131,37 @@ def trial_time_bound(cfg) -> float:
     return tc.max_approach_time + tc.duration + retract + 2.0
 
 
+@dataclass
+class Trial:
+    """What the phases of one trial share: the configuration, the three ports, the record,
+    the measurement, the controller clock mapping, the estimator, the operator's interrupts,
+    the runner watchdog's heartbeat and the outcome being written."""
+
+    cfg: object
+    robot: RobotPort
+    sensor: SensorPort
+    clock: Clock
+    rec: RowSink
+    meter: Meter
+    rclock: RemoteClock
+    estimator: object
+    interrupts: Callable[[], int] = lambda: 0
+    heartbeat: Callable[[], None] = lambda: None
+    out: LoopOutcome = field(default_factory=LoopOutcome)
+    tcp_offset: float = 0.0
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.cfg.trial.rate_hz
+
+    def row(self, t, st, reading: Reading, cmd, s, sdot, res, step_us=0.0,
+            state_t=math.nan) -> None:
+        """Record one row (``trial.csv`` layout)."""
+        self.rec.write(trial_row(t, st.pose, st.speed, reading.wrench, cmd, s, sdot,
+                                 reading.force, res, self.cfg.controller.force_setpoint,
+                                 reading.age, step_us, state_t))
+
+
 def run_loop(cfg, robot: RobotPort, sensor: SensorPort, clock: Clock, rec: RowSink, estimator,
              force_delay: float, interrupts: Callable[[], int] = lambda: 0,
              progress: Callable[..., None] | None = None,
@@ -145,144 +176,36 @@ def run_loop(cfg, robot: RobotPort, sensor: SensorPort, clock: Clock, rec: RowSi
     called about every :data:`PROGRESS_INTERVAL` (it must return at once).
     ``on_start(outcome)`` once zeroing is done (the caller records the bias).
     ``heartbeat()`` every cycle (zeroing, trial, retract): a runner watchdog outside this
-    process ends the trial if the beats stop (:mod:`semiactive.trial.hang_guard`)."""
-    out = LoopOutcome()
-    period = 1.0 / cfg.trial.rate_hz
-    fd = cfg.controller.force_setpoint
-    out.t0 = t0 = clock.now()
+    process ends the trial if the beats stop (:mod:`semiactive.trial.hang_guard`).
+
+    The runner: tare, cycles, retract after a stop; every exit stops the robot first."""
+    t0 = clock.now()
+    out = LoopOutcome(t0=t0)
     start = robot.read()
-    meter = Meter(cfg, start.pose, force_delay, t0)
-    rclock = RemoteClock()
-    stopped = False
-    pipe: ContactPipeline | None = None
-
-    def stop_robot() -> None:
-        nonlocal stopped
-        if not stopped:
-            stopped = True
-            robot.speed_stop()
-            out.speedstop_t = clock.now() - t0
-
-    def state_time(st, t: float) -> float:
-        if math.isfinite(st.timestamp):
-            return rclock.update(st.timestamp, st.t_host) - t0
-        return t
-
-    out_tcp_offset = [0.0]
+    trial = Trial(cfg, robot, sensor, clock, rec, Meter(cfg, start.pose, force_delay, t0),
+                  RemoteClock(), estimator, interrupts, heartbeat, out)
     try:
-        reason = tare(cfg, robot, sensor, clock, rec, meter, rclock, estimator, interrupts,
-                       out, heartbeat, out_tcp_offset)
+        reason = tare(trial)
         if on_start is not None:
             on_start(out)
         if reason is None:
-            if not robot.arm_watchdog():
-                raise RuntimeError("the robot's watchdog could not be armed; not moving")
-            t_start = clock.now()
-            out.first_motion_t = t_start - t0
-            bound = t_start + trial_time_bound(cfg)
-            pipe = ContactPipeline(cfg, estimator, start_time=t_start - t0,
-                                   noise_sigma=out.noise_sigma)
-            sliding = pipe.slide is not None
-            slid = False
-            meter.follow_normal = sliding
-            check = SensorCheck(cfg.controller.force_setpoint, out.noise_sigma,
-                                check_limits(cfg), tcp_offset=out_tcp_offset[0])
-            config_changed = getattr(sensor, "configuration_changed", None)
-            poll = getattr(sensor, "poll", None)
-            last_counter = None
-            deadline = t_start
-            prev = None
-            last_progress = -math.inf
-            while True:
-                heartbeat()
-                now = clock.now()
-                late = now - deadline > period
-                if prev is not None:
-                    out.periods.append(now - prev)
-                prev = now
-                if late:
-                    out.overruns += 1
-                    deadline = now  # re-anchor: do not burst to catch up
-                if pipe.supervisor.cycle_timing(late) is not None:
-                    pipe.stop(safety.OVERRUN)
-                if interrupts():
-                    pipe.stop(safety.INTERRUPTED)
-                if now > bound:
-                    out.error = f"trial outlasted its time bound ({trial_time_bound(cfg):.1f} s)"
-                    pipe.stop(safety.INTERNAL_ERROR)
-                st = robot.read()
-                if poll is not None:
-                    poll()  # what the kernel queued, now (a stall of ours is not silence)
-                sample = sensor.latest()
-                if sliding:
-                    meter.normal = pipe.normal.tolist()
-                s, sdot = meter.travel(st)
-                f, ft, ok, wb, age = meter.force(sample, now)
-                t = now - t0
-                st_t = state_time(st, t)
-                m = Measurement(t, s, sdot, f, ft, ok,
-                                robot_ok=st.connected and st.program_running,
-                                protective_stop=st.protective_stop, state_t=st_t,
-                                force_arrival=meter.arrival(sample),
-                                position=tuple(st.pose[:3]) if sliding else None,
-                                velocity=tuple(st.speed[:3]) if sliding else None,
-                                force_vector=tuple(wb[:3]) if sliding else None)
-                c0 = time.perf_counter_ns()
-                res = pipe.step(m)
-                dus = (time.perf_counter_ns() - c0) / 1000.0
-                if res.phase not in (PHASE_STOPPED, PHASE_DONE) and sample is not None \
-                        and sample.counter != last_counter:
-                    last_counter = sample.counter
-                    why = config_changed() if config_changed is not None else None
-                    if why is None and ok:
-                        x_f, xdot_f = pipe.motion_at(ft, s, sdot)
-                        # once the tool has slid, the travel is no reliable depth (the
-                        # surface under the tool moved): no model residual from then on
-                        slid = slid or res.phase == PHASE_SLIDE
-                        model = None if slid else Prediction.from_estimate(res.estimate)
-                        if check.update(f, x_f, xdot_f, res.in_contact, model,
-                                        meter.robot_force(st)) is not None:
-                            why = check.detail
-                    if why is not None:
-                        out.error = f"sensor checked, not trusted: {why}"
-                        pipe.stop(safety.SENSOR_INVALID)
-                        res = pipe.step(m)
-                out.step_us.append(dus)
-                if res.phase in (PHASE_STOPPED, PHASE_DONE):
-                    stop_robot()
-                    rec.write(trial_row(t, st.pose, st.speed, wb, ZERO_TWIST, s, sdot, f, res,
-                                        fd, age, dus, st_t))
-                    reason = pipe.stop_reason
-                    break
-                sent = meter.along(res.v_cmd, res.v_tan)
-                if not robot.send(sent, res.f_c):
-                    stop_robot()
-                    pipe.stop(_failure_reason(robot, clock))
-                    sent = ZERO_TWIST
-                rec.write(trial_row(t, st.pose, st.speed, wb, sent, s, sdot, f, res, fd,
-                                    age, dus, st_t))
-                if progress is not None and now - last_progress >= PROGRESS_INTERVAL:
-                    last_progress = now
-                    progress(res, f, s, t, out.periods[-1] * 1000.0 if out.periods else None)
-                deadline += period
-                clock.sleep_until(deadline)
+            reason = _cycles(trial, progress)
         out.stop_reason = reason or safety.INTERNAL_ERROR
     except BaseException as e:  # noqa: BLE001 - every exit path stops the robot first
-        stop_robot()
+        _stop_robot(trial)
         if isinstance(e, KeyboardInterrupt):
             out.stop_reason = safety.INTERRUPTED
         else:
             out.stop_reason = safety.INTERNAL_ERROR
             out.error = "".join(traceback.format_exception_only(type(e), e)).strip()
     finally:
-        stop_robot()
+        _stop_robot(trial)
         out.retracted = out.stop_reason == safety.COMPLETED and cfg.trial.retract
         try:
             if out.stop_reason not in safety.NO_RETRACT and out.stop_reason != safety.COMPLETED \
                     and out.first_motion_t is not None:
                 heartbeat()
-                out.retract_error = _retract(cfg, robot, sensor, clock, rec, meter, estimator,
-                                             interrupts, out, heartbeat)
+                out.retract_error = _retract(trial)
                 out.retracted = out.retract_error is None
         except BaseException as e:  # noqa: BLE001
             robot.speed_stop()
@@ -292,12 +215,108 @@ def run_loop(cfg, robot: RobotPort, sensor: SensorPort, clock: Clock, rec: RowSi
     return out
 
 
-def tare(cfg, robot, sensor, clock, rec, meter, rclock, estimator, interrupts,
-          out: LoopOutcome, heartbeat, tcp_offset: list[float]) -> str | None:
+def _stop_robot(trial: Trial) -> None:
+    """``speedStop``, once, and when it was sent."""
+    out = trial.out
+    if out.speedstop_t is None:
+        trial.robot.speed_stop()
+        out.speedstop_t = trial.clock.now() - out.t0
+
+
+def _cycles(trial: Trial, progress) -> str | None:
+    """The control cycles from the start of the motion to the trial's end (or a stop): read,
+    measure, step the pipeline, send, record. Returns the stop reason."""
+    cfg, robot, sensor, clock, meter, out = (trial.cfg, trial.robot, trial.sensor,
+                                             trial.clock, trial.meter, trial.out)
+    if not robot.arm_watchdog():
+        raise RuntimeError("the robot's watchdog could not be armed; not moving")
+    period, t0 = trial.period, out.t0
+    t_start = clock.now()
+    out.first_motion_t = t_start - t0
+    bound = t_start + trial_time_bound(cfg)
+    pipe = ContactPipeline(cfg, trial.estimator, start_time=t_start - t0,
+                           noise_sigma=out.noise_sigma, tcp_offset=trial.tcp_offset)
+    sliding = pipe.slide is not None
+    meter.follow_normal = sliding
+    last_counter = None
+    deadline, prev = t_start, None
+    last_progress = -math.inf
+    while True:
+        trial.heartbeat()
+        now = clock.now()
+        late = now - deadline > period
+        if prev is not None:
+            out.periods.append(now - prev)
+        prev = now
+        if late:
+            out.overruns += 1
+            deadline = now  # re-anchor: do not burst to catch up
+        if pipe.supervisor.cycle_timing(late) is not None:
+            pipe.stop(safety.OVERRUN)
+        if trial.interrupts():
+            pipe.stop(safety.INTERRUPTED)
+        if now > bound:
+            out.error = f"trial outlasted its time bound ({trial_time_bound(cfg):.1f} s)"
+            pipe.stop(safety.INTERNAL_ERROR)
+        st = robot.read()
+        sensor.poll()  # what the kernel queued, now (a stall of ours is not silence)
+        sample = sensor.latest()
+        if sliding:
+            meter.normal = pipe.normal.tolist()
+        s, sdot = meter.travel(st)
+        reading = meter.force(sample, now)
+        t = now - t0
+        st_t = rclock_time(trial.rclock, st, t0, t)
+        new = sample is not None and sample.counter != last_counter
+        if new:
+            last_counter = sample.counter
+        m = Measurement(t, s, sdot, reading.force, reading.t, reading.valid,
+                        robot_ok=st.connected and st.program_running,
+                        protective_stop=st.protective_stop, state_t=st_t,
+                        force_arrival=meter.arrival(sample),
+                        position=tuple(st.pose[:3]) if sliding else None,
+                        velocity=tuple(st.speed[:3]) if sliding else None,
+                        force_vector=tuple(reading.wrench[:3]) if sliding else None,
+                        robot_force=meter.robot_force(st), new_sample=new,
+                        sensor_fault=sensor.configuration_changed() if new else None)
+        c0 = time.perf_counter_ns()
+        res = pipe.step(m)
+        dus = (time.perf_counter_ns() - c0) / 1000.0
+        if pipe.error is not None and out.error is None:
+            out.error = pipe.error
+        out.step_us.append(dus)
+        if res.phase in (PHASE_STOPPED, PHASE_DONE):
+            _stop_robot(trial)
+            trial.row(t, st, reading, ZERO_TWIST, s, sdot, res, dus, st_t)
+            return pipe.stop_reason
+        sent = meter.along(res.v_cmd, res.v_tan)
+        if not robot.send(sent):
+            _stop_robot(trial)
+            pipe.stop(_failure_reason(robot, clock))
+            sent = ZERO_TWIST
+        trial.row(t, st, reading, sent, s, sdot, res, dus, st_t)
+        if progress is not None and now - last_progress >= PROGRESS_INTERVAL:
+            last_progress = now
+            progress(res, reading.force, s, t,
+                     out.periods[-1] * 1000.0 if out.periods else None)
+        deadline += period
+        clock.sleep_until(deadline)
+
+
+def rclock_time(rclock: RemoteClock, st, t0: float, t: float) -> float:
+    """When the robot state ``st`` was measured [s, trial time]: its controller timestamp
+    mapped onto the host clock, or ``t`` when the robot gives none."""
+    if math.isfinite(st.timestamp):
+        return rclock.update(st.timestamp, st.t_host) - t0
+    return t
+
+
+def tare(trial: Trial) -> str | None:
     """Phase 0: ``sensor.bias_samples`` distinct valid samples with the robot still are
     tared (:func:`~semiactive.core.tare.phase0`: bias, noise, drift); the bias is subtracted
     from then on. Returns a stop reason (a refused tare: ``sensor_invalid``), or None."""
-    period = 1.0 / cfg.trial.rate_hz
+    cfg, robot, sensor, clock, meter, out = (trial.cfg, trial.robot, trial.sensor,
+                                             trial.clock, trial.meter, trial.out)
     need = cfg.sensor.bias_samples
     acc: list[list[float]] = []
     times: list[float] = []
@@ -305,17 +324,16 @@ def tare(cfg, robot, sensor, clock, rec, meter, rclock, estimator, interrupts,
     last_counter = None
     t0 = out.t0
     give_up = clock.now() + max(ZERO_TIMEOUT_MIN, 3 * need / cfg.sensor.rate_hz)
-    est0 = estimator.estimate
-    fd = cfg.controller.force_setpoint
+    placeholder = PlaceholderResult(PHASE_ZERO, trial.estimator.estimate)
     reason = None
     next_t = clock.now()
     while len(acc) < need:
-        heartbeat()
+        trial.heartbeat()
         now = clock.now()
         if now > give_up:
             reason = safety.SENSOR_STALE
             break
-        if interrupts():
+        if trial.interrupts():
             reason = safety.INTERRUPTED
             break
         sample = sensor.latest()
@@ -328,16 +346,14 @@ def tare(cfg, robot, sensor, clock, rec, meter, rclock, estimator, interrupts,
         if rf is not None:
             robot_f.append(rf)
         if math.isfinite(st.timestamp):
-            rclock.update(st.timestamp, st.t_host)
+            trial.rclock.update(st.timestamp, st.t_host)
         if not st.connected or st.protective_stop:
             reason = safety.PROTECTIVE_STOP if st.protective_stop else safety.ROBOT_DISCONNECTED
             break
         robot.kick()
         s, sdot = meter.travel(st)
-        f, _, _, wb, age = meter.force(sample, now)
-        rec.write(trial_row(now - t0, st.pose, st.speed, wb, ZERO_TWIST, s, sdot, f,
-                            PlaceholderResult(PHASE_ZERO, est0), fd, age, 0.0))
-        next_t += period
+        trial.row(now - t0, st, meter.force(sample, now), ZERO_TWIST, s, sdot, placeholder)
+        next_t += trial.period
         clock.sleep_until(next_t)
     if reason is None and len(acc) >= 3:
         verdict = phase0(times, acc, meter.p, cfg)
@@ -345,7 +361,7 @@ def tare(cfg, robot, sensor, clock, rec, meter, rclock, estimator, interrupts,
         out.bias = list(meter.bias)
         out.noise_sigma, out.drift = verdict.sigma, verdict.drift
         if robot_f:
-            tcp_offset[0] = sum(robot_f) / len(robot_f)
+            trial.tcp_offset = sum(robot_f) / len(robot_f)
         if verdict.refusal is not None:
             out.error = verdict.refusal
             reason = safety.SENSOR_INVALID
@@ -365,8 +381,7 @@ def _failure_reason(robot, clock) -> str:
     return safety.PROTECTIVE_STOP if st.protective_stop else safety.ROBOT_DISCONNECTED
 
 
-def _retract(cfg, robot, sensor, clock, rec, meter, estimator, interrupts,
-             out: LoopOutcome, heartbeat) -> str | None:
+def _retract(trial: Trial) -> str | None:
     """Back to the start pose after a stop that allows it; logged as phase 3 rows, force
     included. Stops on a force above ``safety.max_force``, ``safety.invalid_samples`` bad
     samples in a row, or a command above ``safety.max_speed``; a second interrupt ends it.
@@ -380,6 +395,9 @@ def _retract(cfg, robot, sensor, clock, rec, meter, estimator, interrupts,
     check and the first ``speedL`` was refused). So a refused ``speedL`` with the robot
     still reachable and not safety-stopped restarts the script (re-armed watchdog) and
     carries on from rest, at most :data:`RETRACT_RESTARTS` times."""
+    cfg, robot, sensor, clock, meter = (trial.cfg, trial.robot, trial.sensor, trial.clock,
+                                        trial.meter)
+    interrupts, heartbeat, out = trial.interrupts, trial.heartbeat, trial.out
     if not robot.reachable():
         return "robot not reachable"
     restarts = 0
@@ -389,8 +407,7 @@ def _retract(cfg, robot, sensor, clock, rec, meter, estimator, interrupts,
             return "control script could not be restarted"
         restarts += 1
     tc = cfg.trial
-    period = 1.0 / tc.rate_hz
-    fd = cfg.controller.force_setpoint
+    period = trial.period
     n_interrupts = interrupts()
     v = 0.0
     bad = 0
@@ -407,8 +424,9 @@ def _retract(cfg, robot, sensor, clock, rec, meter, estimator, interrupts,
             return "robot lost or protective stop during the retract"
         now = clock.now()
         s, sdot = meter.travel(st)
-        f, _, valid, wb, age = meter.force(sensor.latest(), now)
-        bad = 0 if valid and math.isfinite(f) else bad + 1
+        reading = meter.force(sensor.latest(), now)
+        f = reading.force
+        bad = 0 if reading.valid and math.isfinite(f) else bad + 1
         if (math.isfinite(f) and abs(f) > cfg.safety.max_force) \
                 or bad >= cfg.safety.invalid_samples:
             robot.speed_stop()
@@ -421,7 +439,7 @@ def _retract(cfg, robot, sensor, clock, rec, meter, estimator, interrupts,
             robot.speed_stop()
             return "retract command out of limits"
         twist = meter.along(v)
-        refused = not robot.send(twist, 0.0)
+        refused = not robot.send(twist)
         if refused:
             v, twist = 0.0, ZERO_TWIST  # nothing reached the arm: it is stopping or at rest
             if restarts >= RETRACT_RESTARTS \
@@ -431,9 +449,8 @@ def _retract(cfg, robot, sensor, clock, rec, meter, estimator, interrupts,
             else:
                 restarts += 1
                 refused = False
-        rec.write(trial_row(now - out.t0, st.pose, st.speed, wb, twist, s, sdot, f,
-                            PlaceholderResult(PHASE_RETRACT, estimator.estimate, v), fd, age,
-                            0.0))
+        trial.row(now - out.t0, st, reading, twist, s, sdot,
+                  PlaceholderResult(PHASE_RETRACT, trial.estimator.estimate, v))
         if refused:
             return "speedL refused during the retract"
         deadline += period

@@ -9,6 +9,7 @@ the sensor frame, rotated into the base frame by ``sensor.rotation`` [N, N m].
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -23,6 +24,22 @@ def axis_projection(axis, rotation) -> np.ndarray:
     in the base frame), so ``F = -axis . (R f_sensor)``."""
     return -(np.asarray(axis, dtype=float) @ np.asarray(rotation, dtype=float))
 
+
+
+class Reading(NamedTuple):
+    """One sample as the loop measures it: force: along the axis (a slide: the normal) [N],
+    bias removed, positive pushing into the surface; t: when it was measured [s, trial time];
+    valid: the device vouches for it; wrench: the bias-free wrench, base frame [N, N m];
+    age: how old it is at the cycle [s]."""
+
+    force: float
+    t: float
+    valid: bool
+    wrench: list[float]
+    age: float
+
+
+NO_READING = Reading(0.0, -math.inf, False, [math.nan] * 6, math.nan)
 
 
 class Meter:
@@ -65,10 +82,10 @@ class Meter:
         return [n[0] * v + tangential[0], n[1] * v + tangential[1], n[2] * v + tangential[2],
                 0.0, 0.0, 0.0]
 
-    def force(self, sample, now: float):
-        """(F [N], force_t [s rel. t0], valid, base-frame wrench, age [s])."""
+    def force(self, sample, now: float) -> Reading:
+        """The :class:`Reading` of ``sample`` at host time ``now`` [s]."""
         if sample is None:
-            return 0.0, -math.inf, False, [math.nan] * 6, math.nan
+            return NO_READING
         w = [a - b for a, b in zip(sample.wrench, self.bias)]
         p, r = self.p, self.rot
         f = p[0] * w[0] + p[1] * w[1] + p[2] * w[2]
@@ -78,20 +95,20 @@ class Meter:
             n = self.normal
             f = -(n[0] * wb[0] + n[1] * wb[1] + n[2] * wb[2])
         t_meas = sample.t_host - self.delay
-        return f, t_meas - self.t0, bool(sample.valid), wb, now - t_meas
+        return Reading(f, t_meas - self.t0, bool(sample.valid), wb, now - t_meas)
 
     def arrival(self, sample) -> float:
         """When ``sample`` arrived at the host [s rel. t0] (-inf before the first): the
         kernel's receive stamp where the driver has one, else the read time."""
         if sample is None:
             return -math.inf
-        ta = getattr(sample, "t_arrival", math.nan)
+        ta = sample.t_arrival
         return (ta if math.isfinite(ta) else sample.t_host) - self.t0
 
     def robot_force(self, st) -> float | None:
         """The robot's own estimate of the contact force on the axis [N] (its
         ``actual_TCP_force``: the wrench on the tool, base frame), or None."""
-        w = getattr(st, "force", None)
+        w = st.force
         if w is None or len(w) < 3 or not all(math.isfinite(v) for v in w[:3]):
             return None
         a = self.normal if self.follow_normal else self.axis

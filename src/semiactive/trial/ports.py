@@ -20,9 +20,10 @@ class RobotStateView(Protocol):
     """One read of the robot state.
 
     t_host: host time of the read [s]; timestamp: the controller's own stamp of the state [s]
-    (NaN when unknown); pose, speed: TCP, base frame; connected: the link is alive;
-    program_running: the control program executes commands; protective_stop: a protective or
-    emergency stop is active."""
+    (NaN when unknown); pose, speed: TCP, base frame; force: the robot's own estimate of the
+    wrench on the tool [N, N m], base frame (``actual_TCP_force``; None when it has none);
+    connected: the link is alive; program_running: the control program executes commands;
+    protective_stop: a protective or emergency stop is active."""
 
     @property
     def t_host(self) -> float: ...
@@ -33,6 +34,8 @@ class RobotStateView(Protocol):
     @property
     def speed(self) -> Sequence[float]: ...
     @property
+    def force(self) -> Sequence[float] | None: ...
+    @property
     def connected(self) -> bool: ...
     @property
     def program_running(self) -> bool: ...
@@ -41,11 +44,15 @@ class RobotStateView(Protocol):
 
 
 class ForceSampleView(Protocol):
-    """One force/torque sample: t_host: host time it arrived [s]; wrench: sensor frame
-    [N, N m]; valid: the device vouches for it; counter: the device's sample counter."""
+    """One force/torque sample: t_host: host time it was read [s]; t_arrival: host time its
+    bytes arrived (the kernel's receive stamp; NaN when the driver has none) [s]; wrench:
+    sensor frame [N, N m]; valid: the device vouches for it; counter: the device's sample
+    counter."""
 
     @property
     def t_host(self) -> float: ...
+    @property
+    def t_arrival(self) -> float: ...
     @property
     def wrench(self) -> Sequence[float]: ...
     @property
@@ -59,26 +66,52 @@ class RobotPort(Protocol):
 
     def read(self) -> RobotStateView: ...
 
-    def send(self, twist: Sequence[float], f_c: float) -> bool:
+    def send(self, twist: Sequence[float]) -> bool:
         """Command the TCP twist (6,) [m/s, rad/s], base frame (speedL): the force law's speed
-        along the contact axis or normal, plus a slide's tangential speed. ``f_c`` is the
-        commanded force [N] of eq. (3) along the axis; only a force-driven plant (the paper's
-        eq. (1) simulation) uses it. False when the command did not reach a running
-        program."""
+        along the contact axis or normal, plus a slide's tangential speed. False when the
+        command did not reach a running program."""
         ...
 
-    def speed_stop(self) -> bool: ...
-    def kick(self) -> bool: ...
-    def arm_watchdog(self) -> bool: ...
-    def reachable(self) -> bool: ...
-    def restart_program(self) -> bool: ...
-    def stop_script(self) -> bool: ...
+    def speed_stop(self) -> bool:
+        """Decelerate to rest (speedStop); False when the robot could not be told."""
+        ...
+
+    def kick(self) -> bool:
+        """Feed the robot's watchdog without moving (zeroing)."""
+        ...
+
+    def arm_watchdog(self) -> bool:
+        """Arm the robot's watchdog: it stops the arm when commands stop coming."""
+        ...
+
+    def reachable(self) -> bool:
+        """Whether the robot still answers (a retract is possible)."""
+        ...
+
+    def restart_program(self) -> bool:
+        """Restart the control program after the watchdog ended it (re-armed)."""
+        ...
+
+    def stop_script(self) -> bool:
+        """Release the robot's control program at the end of the trial."""
+        ...
 
 
 class SensorPort(Protocol):
-    """The force sensor: the newest sample received so far (None before the first)."""
+    """The force sensor."""
 
-    def latest(self) -> ForceSampleView | None: ...
+    def latest(self) -> ForceSampleView | None:
+        """The newest sample received so far (None before the first)."""
+        ...
+
+    def poll(self) -> int:
+        """Take in what the host has queued now (a stall of ours is then not silence); the
+        samples taken (0 for a sensor whose samples arrive on their own)."""
+        ...
+
+    def configuration_changed(self) -> str | None:
+        """Why the device's configuration differs from what was set (None: it does not)."""
+        ...
 
 
 class Clock(Protocol):

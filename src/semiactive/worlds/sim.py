@@ -57,6 +57,7 @@ class SimState:
     timestamp: float
     pose: list[float]
     speed: list[float]
+    force: list[float] | None = None
     connected: bool = True
     program_running: bool = True
     protective_stop: bool = False
@@ -180,9 +181,24 @@ class SimWorld:
         self.plant = ForceDrivenMass(self.contact, mass=cfg.controller.mass, x=self.x_start,
                                      v=0.0)
         self._f_c = 0.0
+        self._v_cmd = 0.0  # the commanded speed along the axis [m/s]
         self.sensor.observe(-self.sensor.period, 0.0)
         self.sensor.observe(0.0, self.plant.contact_force())
         self.truth = {"plant": "paper", "surface_s": -self.x_start}
+
+    def _paper_force(self, twist) -> float:
+        """The force of eq. (1) [N] a commanded speed stands for: the trial loop integrates
+        ``v+ = v + T (F_c - F_e) / M`` (the admittance step), so ``F_c = F_e + M (v+ - v) / T``
+        with ``F_e`` the force it measured: the last sample this world's sensor delivered (in
+        contact what the controller uses; before contact it uses 0, which differs only by a
+        sample below the contact threshold)."""
+        c = self.cfg.controller
+        a = self._axis_l
+        v = a[0] * twist[0] + a[1] * twist[1] + a[2] * twist[2]
+        f_e = 0.0 if self.sensor.latest is None else float(self.sensor.latest.force)
+        f_c = f_e + c.mass * (v - self._v_cmd) * self.cfg.trial.rate_hz
+        self._v_cmd = v
+        return f_c
 
     def _publish(self) -> None:
         if self.n is None:
@@ -259,16 +275,16 @@ class SimWorld:
                 pose[:3] += n * self.axis[:, None]
         return SimState(self.t, CONTROLLER_UPTIME + t_tick, pose, speed)
 
-    def send(self, twist, f_c: float = 0.0) -> bool:
+    def send(self, twist) -> bool:
         if self.paper:
-            self._f_c = f_c
+            self._f_c = self._paper_force(twist)
         else:
             self._pending.append((self.t + self.delay, np.asarray(twist, dtype=float)))
         return True
 
     def speed_stop(self) -> bool:
         if self.paper:
-            self._f_c = 0.0
+            self._f_c = self._v_cmd = 0.0
             self.plant.v = 0.0
         elif self.n is None:
             self._pending.append((self.t + self.delay, None))
@@ -290,6 +306,12 @@ class SimWorld:
 
     def stop_script(self) -> bool:
         return True
+
+    def poll(self) -> int:
+        return 0
+
+    def configuration_changed(self) -> str | None:
+        return None
 
     # -- sensor port ------------------------------------------------------------------------
     def latest(self) -> ForceSample | None:

@@ -316,9 +316,8 @@ class URBackend:
             self.commands_failed += 1
         return ok
 
-    def send(self, twist, f_c: float) -> bool:
-        """The trial loop's robot port: ``speedL(twist)`` (base frame, (6,); ``f_c`` is for a
-        force-driven plant only; a UR is speed-controlled)."""
+    def send(self, twist) -> bool:
+        """The trial loop's robot port: ``speedL(twist)`` (base frame, (6,))."""
         return self.speed_l(twist)
 
     def speed_stop(self) -> bool:

@@ -48,9 +48,8 @@ from semiactive.mock.ur.script_port import ScriptSession
 from semiactive.mock.ur.sockets import CATCH_UP_TICKS, Conn, SocketLoop
 from semiactive.mock.ur.urscript import Arm, MotionError
 from semiactive.mock.ur.urscript.program import ScriptProgram
-from semiactive.models.environment import make_contact_model
-from semiactive.models.robot import START_POSITION, SpeedLRobot, WorkCell, start_pose_above
-from semiactive.models.surface import Friction, make_surface
+from semiactive.models.cell import contact_axis, work_cell
+from semiactive.models.robot import WorkCell
 from semiactive.worlds.ur_constants import (
     DASHBOARD_PORT,
     PRIMARY_PORT,
@@ -99,16 +98,8 @@ class MockServer(SocketLoop, WaitsForEvents):
         self.lock = threading.RLock()
         self.log = EventLog(events_path, on_event)
 
-        axis = np.asarray(cfg.robot.axis, dtype=float)
-        axis = axis / np.linalg.norm(axis)
-        start = np.array(START_POSITION)
-        surface = start + cfg.robot.start_distance * axis
-        pose = start_pose_above(axis, surface, cfg.robot.start_distance, tool_orientation(axis))
-        env = cfg.environment
-        contact = make_contact_model(env.model, env.stiffness, env.damping, env.exponent)
-        self.truth = WorkCell(SpeedLRobot(pose=pose), contact, axis, surface, make_surface(
-            env, axis, surface), Friction(env.friction, env.viscous_friction))
-        self.start_pose = pose.copy()
+        self.truth = work_cell(cfg, orientation=tool_orientation(contact_axis(cfg)))
+        self.start_pose = self.truth.robot.pose.copy()
         self._rot = np.array(cfg.sensor.rotation, dtype=float)  # sensor -> base
         self._force_error = (CurrentForceError(cfg.simulation.seed)
                              if not self.profile.e_series else None)

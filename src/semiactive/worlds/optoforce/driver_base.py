@@ -88,6 +88,10 @@ class ThreadedDriver:
     def latest(self) -> ForceSample | None:
         return self._latest
 
+    def poll(self) -> int:
+        """The reader thread takes the samples in as they come: nothing to do here (0)."""
+        return 0
+
     def drain(self) -> list[ForceSample]:
         """Every sample received since the previous call, oldest first."""
         with self._lock:
