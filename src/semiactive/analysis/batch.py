@@ -205,6 +205,7 @@ def simulate_batch(cfg: Config, lam, bf, bv_max, stiffness, transport_delay=None
     n_cycles = int(math.ceil(trial_time_bound(cfg) / period)) + 1 if refused is None else 0
     expect = None
     deadline = t_start
+    axis6 = np.concatenate([np.asarray(meter.axis), np.zeros(3)])  # speedL along the axis
     for kk in range(n_cycles):
         now = world.now()
         state = world.read()
@@ -230,7 +231,7 @@ def simulate_batch(cfg: Config, lam, bf, bv_max, stiffness, transport_delay=None
             progress(min(1.0, kk / (expect if expect else n_cycles)))
         if not st.live().any():
             break
-        world.send(np.multiply.outer(np.pad(meter.axis, (0, 3)), st.out_v))
+        world.send(np.multiply.outer(axis6, st.out_v))
         deadline += period
         world.sleep_until(deadline)
     completed = st.phase == PHASE_DONE

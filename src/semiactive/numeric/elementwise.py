@@ -76,7 +76,7 @@ class _Arrays(Elementwise):
 
     @staticmethod
     def any(a) -> bool:
-        return bool(np.any(a))
+        return bool(a.any()) if isinstance(a, np.ndarray) else bool(a)
 
     isnan = staticmethod(np.isnan)
     isfinite = staticmethod(np.isfinite)
