@@ -1,33 +1,35 @@
 # Experiment 2 of Wang et al. 2020 (section 5.2, Fig. 13/14): the UR10 touches an aluminium
-# plate at 0.03 m/s and holds F_d = 50 N. Gains as published for the semi-active controller.
+# plate at 0.03 m/s and holds F_d = 50 N. What the controller sees is the series stiffness of
+# plate, sensor and arm (below), known only to lie in 2500..40000 N/m (trial.stiffness_range,
+# 16x): the damping and force gain are scheduled on the stiffness learnt in contact
+# (controller.law: scheduled, docs/scheduled-law.md). The paper's gains (b_f = 400,
+# lambda = 5e5, Fig. 13) ring at 1.4x on our CB3 model; a fixed set tuned at 4000 N/m
+# (b_f 1000, lambda 7e5) overshoots 50-65 % at 3x and stops on force_limit from about 5x.
 controller:
+  law: scheduled
   mass: 10.0
   kp1: 1000.0
   kd: 10.0
-  kp2: 10.0
-  # Not the paper's b_f = 400, lambda = 5e5 (Fig. 13): on a CB3 at 100 Hz they ring at
-  # 1.4 x the stiffness (`semiactive check`); found by `semiactive tune` over k_e x0.7..x1.4:
-  # 1.3 % overshoot, 1.2 s to settle (docs/paper-reproduction.md has both).
-  bf: 1000.0
-  lambda: 700000.0
+  kp2: 10.0           # raised by the schedule below the stiff end of the range
+  lambda: 0.0         # the semi-active term slows the soft end (0.68 s): docs/scheduled-law.md
   bv_max: .inf
   force_setpoint: 50.0
   integrator: semi-implicit   # measured against explicit: docs/paper-reproduction.md
 learning:
   method: lbfgs
-  z0: [50.0, 0.0]
+  z0: [2500.0, 0.0]   # the soft end of the range: x_fd = 20 mm until the estimate is trusted
   delta1: 0.1
   delta2: 0.5
   epsilon: 1.0
 trial:
   rate_hz: 100.0
-  approach_speed: 0.03
+  approach_speed: 0.03        # `check` prints the fastest the range allows (0.040 m/s)
   duration: 6.0
+  stiffness_range: [2500.0, 40000.0]
 safety:
-  check_stiffness_margin: 1.4   # no gain set settles over x0.5..x2 at 100 Hz on a CB3
   max_force: 150.0
-  max_speed: 0.25     # the contact transient of the published gains peaks near 0.2 m/s
-  max_penetration: 0.02
+  max_speed: 0.25
+  max_penetration: 0.03       # 20 mm at the soft end of the range
 robot:
   axis: [0.0, 0.0, -1.0]
   profile: cb3

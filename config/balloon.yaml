@@ -1,30 +1,31 @@
 # Experiment 1 of Wang et al. 2020 (section 5.2, Fig. 10/11): a UR10 under RTDE speedL
-# touches a balloon at 0.03 m/s and holds F_d = 10 N. Gains as published.
+# touches a balloon at 0.03 m/s and holds F_d = 10 N. The balloon is not known beforehand:
+# its stiffness lies anywhere in 250..4000 N/m (trial.stiffness_range, 16x), and the damping
+# and force gain are scheduled on the stiffness learnt in the first samples of contact
+# (controller.law: scheduled, docs/scheduled-law.md). The paper's law (b_f = 50, lambda = 2e4,
+# Table 2) overshoots 16 % at 500 N/m on our CB3 model and bounces from 2x; a fixed set tuned
+# at 500 N/m (b_f 100, lambda 9e5, bv_max 300) bounces from about 4x.
 controller:
-  mass: 10.0
+  law: scheduled
+  mass: 7.0           # the soft end (250 N/m: 40 mm to travel) settles in 0.30 s; 10 kg: 0.32 s
   kp1: 1000.0
   kd: 10.0
-  kp2: 10.0
-  # Not the paper's b_f = 50, lambda = 2e4 (Table 2): with the delay chain of a CB3 and an
-  # OptoForce at 100 Hz they overshoot 16 % and settle in 5.7 s (median of 6 simulations),
-  # and `semiactive check` finds them bouncing at twice the stiffness. These were found by
-  # `semiactive tune` and pass `check` over k_e x0.5..x2: 6 % and 0.23 s, where the same
-  # b_f without the semi-active term (lambda = 0) overshoots 52 % (docs/paper-reproduction.md).
-  bf: 100.0
-  lambda: 900000.0
+  kp2: 10.0           # raised by the schedule below the stiff end of the range
+  lambda: 0.0         # the semi-active term slows the soft end (0.42 s): docs/scheduled-law.md
   bv_max: 300.0
   force_setpoint: 10.0
   integrator: semi-implicit   # measured against explicit: docs/paper-reproduction.md
 learning:
   method: lbfgs
-  z0: [50.0, 0.0]
+  z0: [250.0, 0.0]    # the soft end of the range: x_fd = 40 mm until the estimate is trusted
   delta1: 0.1
   delta2: 0.5
   epsilon: 0.1
 trial:
   rate_hz: 100.0
-  approach_speed: 0.03
+  approach_speed: 0.03        # `check` prints the fastest the range allows (0.068 m/s)
   duration: 6.0
+  stiffness_range: [250.0, 4000.0]
 safety:
   max_force: 40.0
   max_speed: 0.25     # the contact transient of the published gains peaks near 0.2 m/s

@@ -19,16 +19,20 @@ NOISY = ["environment.position_noise=1e-5", "trial.duration=3", "trial.retract=f
 #: (name, config, overrides, gain sets, run the retract): the balloon, the balloon three times
 #: stiffer (where the paper's gains bounce), the plate; known, learnt (windowed, RLS) k_e
 CASES = (
-    ("balloon known", "config/balloon.yaml", ["learning.method=known"], 16, False),
-    ("balloon x3 known", "config/balloon.yaml",
+    ("balloon known", "config/balloon_fixed.yaml", ["learning.method=known"], 16, False),
+    ("balloon x3 known", "config/balloon_fixed.yaml",
      ["learning.method=known", "environment.stiffness=1500"], 16, False),
-    ("plate known", "config/aluminum_plate.yaml", ["learning.method=known"], 12, False),
-    ("balloon learnt", "config/balloon.yaml", [], 12, False),
-    ("balloon x3 learnt", "config/balloon.yaml", ["environment.stiffness=1500"], 12, False),
-    ("plate learnt", "config/aluminum_plate.yaml", [], 8, False),
-    ("balloon rls", "config/balloon.yaml", ["learning.method=rls"], 6, False),
-    ("balloon learnt, retract", "config/balloon.yaml", ["trial.retract=true"], 6, True),
-    ("plate learnt, retract", "config/aluminum_plate.yaml", ["trial.retract=true"], 4, True),
+    ("plate known", "config/aluminum_plate_fixed.yaml", ["learning.method=known"], 12, False),
+    ("balloon learnt", "config/balloon_fixed.yaml", [], 12, False),
+    ("balloon x3 learnt", "config/balloon_fixed.yaml", ["environment.stiffness=1500"], 12, False),
+    ("plate learnt", "config/aluminum_plate_fixed.yaml", [], 8, False),
+    ("balloon rls", "config/balloon_fixed.yaml", ["learning.method=rls"], 6, False),
+    ("balloon learnt, retract", "config/balloon_fixed.yaml", ["trial.retract=true"], 6, True),
+    ("plate learnt, retract", "config/aluminum_plate_fixed.yaml", ["trial.retract=true"], 4, True),
+    ("balloon scheduled", "config/balloon.yaml", [], 6, False),
+    ("balloon scheduled x6", "config/balloon.yaml", ["environment.stiffness=3000"], 4, False),
+    ("plate scheduled x8", "config/aluminum_plate.yaml", ["environment.stiffness=32000"], 4,
+     False),
 )
 MIN_COMPARED = 80          # cases (gain set x config) that must have been compared
 TOL_OVERSHOOT_PP = 1e-6    # overshoot [percentage points]
@@ -87,7 +91,7 @@ def test_batch_matches_simulate_on_every_case():
 
 
 def test_batch_takes_one_transport_delay_per_case():
-    plate = "config/aluminum_plate.yaml"
+    plate = "config/aluminum_plate_fixed.yaml"
     world = NOISY + ["learning.method=known"]
     cfg = load(plate, world)
     c = cfg.controller
@@ -112,7 +116,7 @@ def test_batch_late_window_figures_match_the_trace_rule():
     """late_losses / late_outside / ripple_N are what check.trace_failure reads from a trace."""
     import semiactive.analysis.check as ch
 
-    cfg = load("config/balloon.yaml", NOISY + ["learning.method=known",
+    cfg = load("config/balloon_fixed.yaml", NOISY + ["learning.method=known",
                                                "environment.stiffness=1500"])
     g = sample_gains(cfg, 10, np.random.default_rng(3))
     r = simulate_batch(cfg, g[:, 0], g[:, 1], g[:, 2], cfg.environment.stiffness)

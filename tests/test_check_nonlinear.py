@@ -18,8 +18,8 @@ from semiactive.analysis.tune import _with_gains, sample_gains
 from semiactive.config import load
 from semiactive.worlds.sim import simulate
 
-BALLOON = "config/balloon.yaml"
-PLATE = "config/aluminum_plate.yaml"
+BALLOON = "config/balloon_fixed.yaml"
+PLATE = "config/aluminum_plate_fixed.yaml"
 NOMINAL = ["safety.check_stiffness_margin=1", "safety.check_delay_ticks=0"]
 TRUTH = ["trial.retract=false", "safety.max_penetration=0.25"]  # as check's runs (ceiling)
 #: the paper's balloon gains (Table 2); the shipped balloon.yaml carries tuned ones

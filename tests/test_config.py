@@ -33,15 +33,19 @@ def test_shipped_configs_load(path):
     assert math.isclose(sum(a * a for a in cfg.robot.axis), 1.0)
 
 
-def test_balloon_has_the_papers_gains_but_tuned_damping():
-    """M, kp1, kd, kp2, F_d and the learning constants are the paper's (Table 2); b_f, lambda
-    and bv_max were tuned for our UR10 model (the config says why)."""
-    c = load("config/balloon.yaml")
-    assert (c.controller.mass, c.controller.kp1, c.controller.kd, c.controller.kp2,
-            c.controller.force_setpoint) == (10.0, 1000.0, 10.0, 10.0, 10.0)
-    assert (c.controller.bf, c.controller.lam, c.controller.bv_max) == (100.0, 9e5, 300.0)
-    assert (c.learning.z0, c.learning.delta1, c.learning.delta2, c.learning.epsilon) == \
-        ((50.0, 0.0), 0.1, 0.5, 0.1)
+def test_the_shipped_contact_configs_declare_a_16x_range_and_schedule_on_it():
+    """The balloon and the plate are unknown within 16x ranges and run the scheduled law with
+    the paper's kp1, kd, kp2 and F_d (the balloon's virtual mass is lighter: its config says
+    why); the prior stiffness is the range's soft end."""
+    for path, rng, fd in (("config/balloon.yaml", (250.0, 4000.0), 10.0),
+                          ("config/aluminum_plate.yaml", (2500.0, 40000.0), 50.0)):
+        c = load(path)
+        assert c.controller.law == "scheduled"
+        assert c.trial.stiffness_range == rng and rng[1] / rng[0] == 16.0
+        assert (c.controller.kp1, c.controller.kd, c.controller.kp2,
+                c.controller.force_setpoint) == (1000.0, 10.0, 10.0, fd)
+        assert c.learning.z0[0] == rng[0]
+        assert rng[0] <= c.environment.stiffness <= rng[1]
 
 
 def test_overrides_apply_and_parse_yaml():
@@ -151,9 +155,9 @@ def test_yaml_1_1_exponent_strings_are_numbers_and_booleans_are_not():
 
 def test_updated_validates_again_and_leaves_the_original():
     c = load("config/balloon.yaml")
-    c2 = updated(c, {"controller.lambda": 0.0, "environment.stiffness": 900.0})
-    assert (c2.controller.lam, c2.environment.stiffness) == (0.0, 900.0)
-    assert (c.controller.lam, c.environment.stiffness) == (9e5, 500.0)
+    c2 = updated(c, {"controller.lambda": 2e4, "environment.stiffness": 900.0})
+    assert (c2.controller.lam, c2.environment.stiffness) == (2e4, 900.0)
+    assert (c.controller.lam, c.environment.stiffness) == (0.0, 500.0)
     assert c2.name == c.name
     with pytest.raises(ConfigError, match="controller.bf"):
         updated(c, {"controller.bf": -1.0})

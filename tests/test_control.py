@@ -151,17 +151,17 @@ def test_semi_active_damping_is_elementwise_on_arrays():
 
 def test_imposed_limits_name_the_capped_bv_max_and_nothing_when_semi_implicit():
     paper = ["controller.bf=400", "controller.lambda=5e5", "controller.bv_max=1500"]
-    cfg = load("config/aluminum_plate.yaml", paper + ["controller.integrator=explicit"])
+    cfg = load("config/aluminum_plate_fixed.yaml", paper + ["controller.integrator=explicit"])
     lims = imposed_limits(cfg)
     assert [(k, c, u) for k, c, u, _ in lims] == [("controller.bv_max", 1500.0, 600.0)]
     assert gains_from_config(cfg).bv_max == 600.0
-    cfg = load("config/aluminum_plate.yaml", paper + ["controller.integrator=semi-implicit"])
+    cfg = load("config/aluminum_plate_fixed.yaml", paper + ["controller.integrator=semi-implicit"])
     assert imposed_limits(cfg) == []
     assert gains_from_config(cfg).bv_max == 1500.0
 
 
 def test_imposed_limits_report_the_stale_time_floor():
-    cfg = load("config/balloon.yaml", ["trial.rate_hz=500", "sensor.rate_hz=500",
+    cfg = load("config/balloon_fixed.yaml", ["trial.rate_hz=500", "sensor.rate_hz=500",
                                        "controller.integrator=semi-implicit"])
     (lim,) = imposed_limits(cfg)
     assert lim.key == "safety.stale_periods" and lim.configured == pytest.approx(0.006)
@@ -170,7 +170,7 @@ def test_imposed_limits_report_the_stale_time_floor():
 
 def test_semi_implicit_with_measured_velocity_is_refused():
     with pytest.raises(ConfigError, match="controller.integrator"):
-        load("config/balloon.yaml", ["controller.integrator=semi-implicit",
+        load("config/balloon_fixed.yaml", ["controller.integrator=semi-implicit",
                                      "controller.velocity_source=measured"])
 
 
@@ -186,7 +186,7 @@ def test_integrated_force_is_the_force_the_step_integrated(v, fc, fe, b, integra
 
 
 def test_imposed_limits_report_a_prior_stiffness_outside_k_min_k_max():
-    cfg = load("config/balloon.yaml", ["learning.k_min=100"])      # z0[0] = 50
+    cfg = load("config/balloon_fixed.yaml", ["learning.k_min=100"])      # z0[0] = 50
     (lim,) = imposed_limits(cfg)
     assert (lim.key, lim.configured, lim.used) == ("learning.z0[0]", 50.0, 100.0)
 

@@ -9,7 +9,7 @@ from semiactive.worlds.sim import simulate
 
 
 def _trial(overrides=()):
-    cfg = load("config/balloon.yaml", ["trial.duration=2"] + list(overrides))
+    cfg = load("config/balloon_fixed.yaml", ["trial.duration=2"] + list(overrides))
     cols = simulate(cfg).columns()
     return cfg, cols
 
@@ -59,7 +59,7 @@ def test_plot_trial_marks_every_contact_loss(tmp_path):
 
 
 def test_figure_without_contact(tmp_path):
-    cfg = load("config/balloon.yaml", ["trial.max_approach_time=0.3"])
+    cfg = load("config/balloon_fixed.yaml", ["trial.max_approach_time=0.3"])
     cols = simulate(cfg).columns()
     d = plot_trial(cols, cfg.controller.force_setpoint, tmp_path / "t.png")
     assert d["first_contact_t"].size == 0 and np.isnan(d["surface_s"])
@@ -96,7 +96,7 @@ def test_every_legend_entry_is_visible_and_titled_from_trial_json():
 
     from semiactive.reporting.plots import trial_figure
 
-    cfg = load("config/balloon.yaml", ["trial.duration=1", "trial.retract=false"])
+    cfg = load("config/balloon_fixed.yaml", ["trial.duration=1", "trial.retract=false"])
     cols = simulate(cfg).columns()
     meta = {"config_name": "balloon", "started_at": "2026-12-15T02:31:53.123+00:00",
             "trial_id": "20261215-023153-balloon"}
@@ -116,7 +116,7 @@ def test_a_trial_without_contact_draws_only_what_happened():
 
     from semiactive.reporting.plots import trial_figure
 
-    cfg = load("config/balloon.yaml", ["trial.max_approach_time=0.3"])  # stops before contact
+    cfg = load("config/balloon_fixed.yaml", ["trial.max_approach_time=0.3"])  # stops before contact
     cols = simulate(cfg).columns()
     fig, d = trial_figure(cols, cfg.controller.force_setpoint)
     labels = [lab for lab, _ in _legend_entries(fig)]

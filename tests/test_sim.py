@@ -30,7 +30,7 @@ def test_lbfgs_learns_balloon_stiffness_within_5_percent():
 
 def test_semi_active_damping_cuts_overshoot_on_balloon():
     """Semi-active damping (shipped lambda = 9e5, bv_max = 300) against the same b_f = 100 with
-    lambda = 0, on the default config/balloon.yaml (semi-implicit step), the damping law
+    lambda = 0, on the default config/balloon_fixed.yaml (semi-implicit step), the damping law
     isolated from learning (learning.method=known), seeds 1-4 (sensor and robot-tick phases,
     noise). Measured (seeds 0-8): overshoot 5.7-7.8 % against 47.8-57.0 %, ratio 0.115-0.139
     (seeds 1-4: 0.119, 0.123, 0.117, 0.132). Bound: the ratio below 0.25 at every seed, about
@@ -41,7 +41,7 @@ def test_semi_active_damping_cuts_overshoot_on_balloon():
     for seed in (1, 2, 3, 4):
         pct = []
         for extra in ([], ["controller.lambda=0"]):
-            cfg = load("config/balloon.yaml", ["learning.method=known", *extra])
+            cfg = load("config/balloon_fixed.yaml", ["learning.method=known", *extra])
             assert cfg.controller.integrator == "semi-implicit"
             res = simulate(cfg, seed=seed)
             assert res.stop_reason == "completed"

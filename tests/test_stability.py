@@ -31,12 +31,12 @@ def test_no_delay_matches_the_hand_derived_polynomial():
 
 
 def test_papers_plate_gains_fail_on_a_stiff_environment_and_with_delay():
-    cfg = load("config/aluminum_plate.yaml", ["controller.lambda=0", "controller.bf=1800"])
+    cfg = load("config/aluminum_plate_fixed.yaml", ["controller.lambda=0", "controller.bf=1800"])
     assert analyse(cfg).verdict == "stable"          # the effective stiffness we assume
-    stiff = load("config/aluminum_plate.yaml", ["controller.lambda=0", "controller.bf=1800",
+    stiff = load("config/aluminum_plate_fixed.yaml", ["controller.lambda=0", "controller.bf=1800",
                                                 "environment.stiffness=1e5"])
     assert analyse(stiff).verdict == "unstable"
-    a = analyse(load("config/aluminum_plate.yaml", ["controller.lambda=0",
+    a = analyse(load("config/aluminum_plate_fixed.yaml", ["controller.lambda=0",
                                                     "controller.bf=1800",
                                                     "environment.stiffness=1.2e4"]))
     assert a.radius_setpoint < 1.0                    # at the configured ~1.26 cycles
@@ -44,16 +44,21 @@ def test_papers_plate_gains_fail_on_a_stiff_environment_and_with_delay():
 
 
 def test_max_stiffness_is_the_boundary():
-    a = analyse(load("config/balloon.yaml"))
-    cfg = load("config/balloon.yaml", [f"environment.stiffness={a.max_stiffness_setpoint * 0.98}"])
+    a = analyse(load("config/balloon_fixed.yaml"))
+    cfg = load("config/balloon_fixed.yaml", [f"environment.stiffness={a.max_stiffness_setpoint * 0.98}"])
     assert analyse(cfg).radius_setpoint < 1.0
-    cfg = load("config/balloon.yaml", [f"environment.stiffness={a.max_stiffness_setpoint * 1.05}"])
+    cfg = load("config/balloon_fixed.yaml", [f"environment.stiffness={a.max_stiffness_setpoint * 1.05}"])
     assert analyse(cfg).radius_setpoint > 1.0
 
 
 def test_shipped_configs_are_stable():
-    for name in ("balloon", "aluminum_plate", "paper_sim"):
+    """The paper-law configs at their environment, the scheduled ones over their range."""
+    from semiactive.analysis.schedule_check import analyse_schedule
+
+    for name in ("balloon_fixed", "aluminum_plate_fixed", "paper_sim"):
         assert analyse(load(f"config/{name}.yaml")).stable, name
+    for name in ("balloon", "aluminum_plate"):
+        assert analyse_schedule(load(f"config/{name}.yaml")).stable, name
 
 
 def test_paper_conditions_at_the_papers_simulation_gains():
@@ -104,10 +109,10 @@ def test_paper_sim_verdict_names_the_failed_eq_12():
 
 def test_check_reports_the_bv_max_it_caps():
     paper = ["controller.bf=400", "controller.lambda=5e5", "controller.bv_max=1500"]
-    cfg = load("config/aluminum_plate.yaml", paper + ["controller.integrator=explicit"])
+    cfg = load("config/aluminum_plate_fixed.yaml", paper + ["controller.integrator=explicit"])
     text = format_analysis(analyse(cfg), cfg)
     assert "controller.bv_max: configured 1500, used 600" in text
-    cfg = load("config/aluminum_plate.yaml", paper + ["controller.integrator=semi-implicit"])
+    cfg = load("config/aluminum_plate_fixed.yaml", paper + ["controller.integrator=semi-implicit"])
     assert "controller.bv_max" not in format_analysis(analyse(cfg), cfg)
 
 
@@ -143,7 +148,7 @@ def test_loop_model_predicts_simulation_on_random_gain_sets(integrator):
         bf = 10 ** rng.uniform(1.7, 3.7)          # 50 .. 5000 N s/m
         k = 10 ** rng.uniform(2.5, 4.3)           # 316 .. 2e4 N/m
         delay = rng.uniform(0.0, 0.015)           # 0 .. 1.5 control periods of transport
-        cfg = load("config/aluminum_plate.yaml", LINEAR + [
+        cfg = load("config/aluminum_plate_fixed.yaml", LINEAR + [
             f"controller.integrator={integrator}", f"controller.kp2={kp2}",
             f"controller.bf={bf}", f"environment.stiffness={k}",
             f"robot.transport_delay={delay}"])
@@ -160,7 +165,7 @@ def test_loop_model_predicts_simulation_on_random_gain_sets(integrator):
 
 @pytest.mark.parametrize("integrator", ["explicit", "semi-implicit"])
 def test_damping_pencil_reproduces_the_matrix_at_any_damping(integrator):
-    cfg = load("config/aluminum_plate.yaml", [f"controller.integrator={integrator}"])
+    cfg = load("config/aluminum_plate_fixed.yaml", [f"controller.integrator={integrator}"])
     model = loop_model(cfg)
     a0, da, s = model.damping_pencil(4000.0)
     for b in (0.0, 37.0, 400.0, 1900.0, 2.5e4):

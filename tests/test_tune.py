@@ -14,7 +14,7 @@ from semiactive.core.control import bv_limit
 from semiactive.trial.metrics import trial_metrics
 from semiactive.worlds.sim import simulate
 
-BALLOON = "config/balloon.yaml"
+BALLOON = "config/balloon_fixed.yaml"
 
 
 def _sim(cfg, gains, k=None):
@@ -136,7 +136,7 @@ def test_interrupt_keeps_best_so_far(monkeypatch):
 
 def test_nothing_feasible_names_the_binding_constraint():
     # issue 14 measured this on the explicit integrator (the semi-implicit one finds sets)
-    cfg = load("config/aluminum_plate.yaml", ["controller.integrator=explicit"])
+    cfg = load("config/aluminum_plate_fixed.yaml", ["controller.integrator=explicit"])
     r = tu.tune(cfg, 10.0, n_sets=200, seed=1, progress=False)
     assert r.best is None and not any(c.feasible for c in r.candidates)
     assert r.binding["constraint"] == "peak speed"
@@ -168,7 +168,7 @@ def test_progress_bar_only_on_a_terminal():
 def test_cli_tune_takes_set_and_overlay(tmp_path, capsys):
     from semiactive.cli import main
 
-    code = main(["tune", "config/aluminum_plate.yaml", "--set", "controller.integrator=explicit",
+    code = main(["tune", "config/aluminum_plate_fixed.yaml", "--set", "controller.integrator=explicit",
                  "--sets", "50", "--out", str(tmp_path / "t")])
     assert code == 1
     assert "binding constraint is peak speed" in capsys.readouterr().out

@@ -74,11 +74,19 @@ def _overrides(args) -> list[str]:
     return overrides + (getattr(args, "set", None) or [])
 
 
-def _load(args, for_robot: bool = False) -> Config:
+def _load(args, for_robot: bool = False, approach: bool = True) -> Config:
     """The config of ``args``: file, overlays, --set, against the cell limits (--limits, else
-    the default location: docs/cell-limits.md). ``for_robot``: it will move a robot."""
-    return load(args.config, _overrides(args), limits=getattr(args, "limits", None),
-                for_robot=for_robot)
+    the default location: docs/cell-limits.md). ``for_robot``: it will move a robot. A
+    scheduled law's approach speed above what its declared range allows is refused (one
+    line, exit 2; ``check`` reports it in its verdict instead: ``approach=False``)."""
+    from semiactive.analysis.check import approach_check
+
+    cfg = load(args.config, _overrides(args), limits=getattr(args, "limits", None),
+               for_robot=for_robot)
+    why = approach_check(cfg) if approach else None
+    if why is not None:
+        raise ConfigError(f"{args.config}: {why}")
+    return cfg
 
 
 def _trial_dir(args, mode: str, cfg: Config) -> Path:
@@ -136,10 +144,15 @@ def cmd_check(args) -> int:
     from semiactive.analysis.stability import format_analysis
     from semiactive.trial.preflight import setpoint_warnings
 
-    cfg = _load(args)
+    cfg = _load(args, approach=False)
     verdict = nonlinear_verdict(cfg)
     print(f"{args.config}: configuration valid")
-    print(format_analysis(verdict.linear, cfg))
+    if cfg.controller.law == "scheduled":
+        from semiactive.analysis.schedule_check import format_schedule
+
+        print(format_schedule(verdict.linear, cfg))
+    else:
+        print(format_analysis(verdict.linear, cfg))
     print(format_verdict(verdict, cfg))
     for line in setpoint_warnings(cfg):
         print(line)

@@ -53,7 +53,7 @@ from semiactive.core.cycle import (
     cycle,
 )
 from semiactive.core.timing import RemoteClock, TimeAligner
-from semiactive.estimation.build import build_estimator
+from semiactive.estimation.build import build_estimator, build_schedule_estimator
 from semiactive.estimation.setpoint import SetPoint, set_point_of
 from semiactive.estimation.windowed import WindowedBatch, WindowedEstimator
 from semiactive.numeric.elementwise import ARRAY
@@ -98,6 +98,13 @@ class _Hooks:
                 and self.estimators[0].window == 0:
             self.batch = WindowedBatch.like(self.estimators[0], n)
         self.x_fd0 = np.array([self.sp(e.estimate) for e in self.estimators])
+        # the scheduled law's own estimate (estimation.build.build_schedule_estimator)
+        sched = build_schedule_estimator(cfg, walls[float(k_env[0])])
+        self.schedule = None
+        if isinstance(sched, WindowedEstimator):
+            self.schedule = WindowedBatch.like(sched, n)
+        elif sched is not None:   # a constant: the main estimate is it
+            self.schedule = "main"
 
     def record(self, mask, s_f, force) -> None:
         self.hist.append((np.broadcast_to(s_f, (self.n,)), np.broadcast_to(force, (self.n,))))
@@ -116,12 +123,17 @@ class _Hooks:
         if self.batch is not None:
             b = self.batch
             b.update(mask, x, xdot, force)
-            return set_point_of(b.k, b.x0, b.trusted, self.sp, ARRAY)
-        out = np.zeros(self.n)
-        for i in np.flatnonzero(mask):
-            out[i] = self.sp(self.estimators[i].update(float(x[i]), float(xdot[i]),
-                                                       float(force[i])))
-        return out
+            out, k, rel = set_point_of(b.k, b.x0, b.trusted, self.sp, ARRAY), b.k, b.k_rel
+        else:
+            out, k, rel = np.zeros(self.n), np.zeros(self.n), np.full(self.n, np.inf)
+            for i in np.flatnonzero(mask):
+                e = self.estimators[i].update(float(x[i]), float(xdot[i]), float(force[i]))
+                out[i], k[i], rel[i] = self.sp(e), e.k, e.k_rel
+        if isinstance(self.schedule, WindowedBatch):
+            s = self.schedule
+            s.update(mask, x, xdot, force)
+            return out, s.k, s.k_rel
+        return out, k, rel
 
     def k_hat(self) -> np.ndarray:
         """The current stiffness estimate per case [N/m]."""
@@ -192,7 +204,7 @@ def simulate_batch(cfg: Config, lam, bf, bv_max, stiffness, transport_delay=None
         params = dataclasses.replace(params, limits=dataclasses.replace(
             params.limits, max_penetration=math.inf))
     hooks = _Hooks(cfg, n, levels.floor, k_env)
-    st = CycleState(n, t_start, 0.0, tc.surface_distance)
+    st = CycleState(n, t_start, 0.0, tc.surface_distance, params.initial_damping(), c.kp2)
     st.x_fd = hooks.x_fd0.copy()
     stop = np.zeros(n, dtype=np.int64)
     if refused is not None:

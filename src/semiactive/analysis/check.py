@@ -33,9 +33,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from semiactive.analysis.batch import STOP_NAMES, simulate_batch
+from semiactive.analysis.schedule_check import analyse_schedule
 from semiactive.analysis.slide_check import slide_report
 from semiactive.analysis.stability import Analysis, analyse
 from semiactive.config import Config, updated
+from semiactive.core.schedule import DampingSchedule, max_approach_speed
 from semiactive.trial.metrics import BAND, hold_metrics
 
 PHASE_SEEDS = 2   # the configured seed and the next ones
@@ -127,15 +129,23 @@ class Verdict:
 CHECK_HOLD_S = 3.0
 
 
+#: surfaces of the declared stiffness range the nonlinear runs cover (log-spaced)
+RANGE_POINTS = 12
+
+
 def nonlinear_runs(cfg: Config, seeds: int = PHASE_SEEDS) -> list[Run]:
     """The configured gains in the batch simulator over stiffness x delay x phase
-    (:func:`margin_grid`)."""
+    (:func:`margin_grid`; with ``trial.stiffness_range`` its :data:`RANGE_POINTS` log-spaced
+    surfaces instead of the margin around ``environment.stiffness``)."""
     factors, extra_ticks = margin_grid(cfg)
     if cfg.trial.duration < CHECK_HOLD_S:
         # stability is judged on a hold long enough to settle, whatever the trial's own hold
         cfg = updated(cfg, {"trial.duration": CHECK_HOLD_S})
     c = cfg.controller
     k0, tick, d0 = cfg.environment.stiffness, cfg.robot_period(), cfg.robot.transport_delay
+    if cfg.trial.stiffness_range is not None:
+        lo, hi = cfg.trial.stiffness_range
+        factors = list(np.geomspace(lo, hi, RANGE_POINTS) / k0)
     kf, xf = np.meshgrid(np.asarray(factors, float), np.asarray(extra_ticks, float))
     kf, xf = kf.ravel(), xf.ravel()
     env = cfg.environment
@@ -161,12 +171,15 @@ def nonlinear_verdict(cfg: Config) -> Verdict:
     """The verdict of ``semiactive check`` (and the ``run`` preflight) for ``cfg``: linear
     spectral radius and the nonlinear runs of the module docstring."""
     t0 = time.perf_counter()
-    lin = analyse(cfg)
+    scheduled = cfg.controller.law == "scheduled"
+    lin = analyse_schedule(cfg) if scheduled else analyse(cfg)
     failures: list[str] = []
     notes: list[str] = []
     if not lin.stable:
         failures.append(f"linear spectral radius: set point {lin.radius_setpoint:.4f}, "
                         f"impact {lin.radius_impact:.4f} (>= 1 is unstable)")
+    if scheduled and lin.approach_speed > lin.v_max_margin:
+        failures.append(approach_refusal(cfg, lin.v_max_margin))
     runs: list[Run] = []
     if cfg.simulation.plant == "speedl":
         runs = nonlinear_runs(cfg)
@@ -194,6 +207,26 @@ def nonlinear_verdict(cfg: Config) -> Verdict:
         decided = failures[0]
     return Verdict(not failures, decided, lin, lin.stable, runs, failures, notes,
                    time.perf_counter() - t0)
+
+
+def approach_refusal(cfg: Config, v_max: float) -> str:
+    """The one line that refuses an approach speed above what the declared range allows."""
+    hi = cfg.trial.stiffness_range[1]
+    return (f"trial.approach_speed: {cfg.trial.approach_speed:g} m/s exceeds {v_max:.3g} m/s, "
+            f"the fastest at which the stiffest declared surface ({hi:g} N/m) is met within "
+            f"{cfg.trial.max_overshoot_pct:g} % of F_d with the loop delay and its margin "
+            "(core/schedule.py)")
+
+
+def approach_check(cfg: Config) -> str | None:
+    """:func:`approach_refusal` when a scheduled law's approach speed is too fast, else
+    None (``simulate``, ``run`` and ``demo`` refuse such a config before anything moves)."""
+    if cfg.controller.law != "scheduled":
+        return None
+    sch = DampingSchedule.from_config(cfg, *cfg.trial.stiffness_range)
+    v_max = max_approach_speed(cfg, sch, cfg.trial.max_overshoot_pct,
+                               cfg.safety.check_delay_ticks * cfg.robot_period())
+    return approach_refusal(cfg, v_max) if cfg.trial.approach_speed > v_max else None
 
 
 def format_verdict(v: Verdict, cfg: Config) -> str:

@@ -105,6 +105,12 @@ def check(cfg: Any, cell: CellLimits) -> None:
                          "learning.offset: false and learning.window: 0")
     if lc.z0[0] <= 0:
         raise ValueError(f"learning.z0[0]: initial stiffness must be > 0, got {lc.z0[0]}")
+    rng = tc.stiffness_range
+    if rng is not None and rng[0] > rng[1]:
+        raise ValueError(f"trial.stiffness_range: [lo, hi] with lo <= hi, got {list(rng)}")
+    if cfg.controller.law == "scheduled" and rng is None:
+        raise ValueError("controller.law: scheduled needs trial.stiffness_range, the "
+                         "stiffness [N/m] the surface may have")
     if tc.release_threshold >= tc.contact_threshold:
         raise ValueError("trial.release_threshold: must be below trial.contact_threshold")
     if cfg.controller.force_setpoint >= cfg.safety.max_force:

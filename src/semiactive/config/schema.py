@@ -150,6 +150,10 @@ class ControllerConfig(_Section):
     integrator: Literal["explicit", "semi-implicit"] = _f(
         "semi-implicit", "admittance velocity update: explicit (forward Euler) or semi-implicit "
         "(damping at the new speed, monotone for any damping; needs velocity_source command)")
+    law: Literal["paper", "scheduled"] = _f(
+        "paper", "contact damping: paper (b_f + semi-active b_v, eq. 9) or scheduled (the "
+        "damping placing the sampled loop's poles at the learned stiffness, from "
+        "trial.stiffness_range; b_f unused; the semi-active b_v added; core/schedule.py)")
 
 
 class LearningConfig(_Section):
@@ -177,6 +181,9 @@ class LearningConfig(_Section):
     stiffness: Num | None = _f(None, "k_e for method fixed [N/m]; default z0[0]", gt=0.0)
     k_min: Num = _f(1.0, "smallest k accepted from the estimator [N/m]", gt=0.0)
     k_max: Num = _f(1.0e7, "largest k accepted from the estimator [N/m]", gt=0.0)
+    schedule_rel: Num = _f(0.45, "controller.law scheduled: the learned k sets the damping "
+                           "once its 95 % half-width is within this fraction of k [-]",
+                           gt=0.0, le=1.0)
 
 
 class TrialConfig(_Section):
@@ -202,6 +209,11 @@ class TrialConfig(_Section):
     retract_speed: Num = _f(0.03, "retract speed [m/s]; at most safety.max_speed", gt=0.0)
     realtime: Bool = _f(False, "run the loop SCHED_FIFO with locked memory if the OS allows "
                         "(said in the plan and trial.json when it does not)")
+    stiffness_range: Annotated[Numbers, _length(2), AfterValidator(_positive_items)] | None = \
+        _f(None, "what the operator knows of the surface: its stiffness lies in [lo, hi] "
+           "[N/m]; null: unknown (check then uses environment.stiffness)")
+    max_overshoot_pct: Num = _f(5.0, "the overshoot the approach speed must allow at the "
+                                "stiff end of trial.stiffness_range [%]", gt=0.0, le=100.0)
 
 
 class SafetyConfig(_Section):

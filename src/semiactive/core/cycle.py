@@ -39,6 +39,13 @@ from semiactive.core.control import (
     integrated_force,
     semi_active_damping,
 )
+from semiactive.core.schedule import (
+    RANGE_MARGIN,
+    RATE,
+    DampingSchedule,
+    schedule_damping,
+    schedule_kp2,
+)
 from semiactive.core.supervisor import DONE as COMPLETED
 from semiactive.core.supervisor import GO, SENSOR, clamp_speed, limits_code
 from semiactive.core.supervisor import WORKSPACE_CODE as WORKSPACE
@@ -65,7 +72,10 @@ class CycleParams:
     approach_speed [m/s], approach_accel [m/s^2], max_approach_time [s], duration: the hold
     [s]; retract: move back after the hold; retract_speed [m/s]; command_velocity: xdot in the
     damping terms is the commanded speed (else the measured one); sliding: a slide follows
-    the hold (the hooks end it); t_start: when the motion started [s, trial clock]."""
+    the hold (the hooks end it); t_start: when the motion started [s, trial clock];
+    schedule: the damping schedule of ``controller.law: scheduled`` (None: the paper's b_f);
+    schedule_rel: the relative 95 % half-width of the learned k below which it sets the
+    scheduled damping."""
 
     gains: Gains
     limits: sv.Limits
@@ -80,15 +90,24 @@ class CycleParams:
     command_velocity: bool
     sliding: bool
     t_start: float
+    schedule: DampingSchedule | None = None
+    schedule_rel: float = 0.45
 
     @classmethod
     def from_config(cls, cfg, gains: Gains, levels: ContactLevels, t_start: float
                     ) -> CycleParams:
         tc = cfg.trial
+        schedule = None
+        if cfg.controller.law == "scheduled":
+            schedule = DampingSchedule.from_config(cfg, *tc.stiffness_range)
         return cls(gains, sv.Limits.from_config(cfg), levels, 1.0 / tc.rate_hz,
                    tc.approach_speed, tc.approach_accel, tc.max_approach_time, tc.duration,
                    tc.retract, tc.retract_speed, cfg.controller.velocity_source == "command",
-                   cfg.slide.path != "none", t_start)
+                   cfg.slide.path != "none", t_start, schedule, cfg.learning.schedule_rel)
+
+    def initial_damping(self):
+        """The law's damping at first contact [N s/m]: the schedule's safe one, or b_f."""
+        return self.gains.bf if self.schedule is None else self.schedule.b_safe
 
 
 class CycleState:
@@ -100,7 +119,9 @@ class CycleState:
     contact [s] (NaN before); ref_t0 [s], ref_s0 [m], ref_v0 [m/s]: where the free-motion
     reference starts (restarted after a contact loss); clamp_run: clamped cycles in a row;
     last_force [N]: the last valid force (an invalid sample holds it); last_force_t [s]: the
-    newest sample learnt from; x_fd [m]: the force set point's penetration.
+    newest sample learnt from; x_fd [m]: the force set point's penetration; b_law [N s/m]:
+    the contact law's damping (b_f, or the scheduled one) and b_target [N s/m] where the
+    schedule takes it.
 
     Decided (``out_*``): the speed to send [m/s], the stop code (0 none), whether in contact
     (False on a cycle the supervisor stopped before the switch ran), the penetration x
@@ -109,12 +130,15 @@ class CycleState:
 
     __slots__ = ("phase", "v_cmd", "in_contact", "run", "surface", "t_contact", "ref_t0",
                  "ref_s0", "ref_v0", "clamp_run", "last_force", "last_force_t", "x_fd",
+                 "b_law", "b_target", "kp2_law", "kp2_target",
                  "out_v", "out_stop", "out_contact", "out_x", "out_x_d", "out_f_c", "out_bv",
                  "v_raw")
 
     def __init__(self, n: int | None, t_start: float, x_fd: float,
-                 surface: float | None = None) -> None:
-        """``n``: None for one trial (floats), else the number of cases (arrays)."""
+                 surface: float | None = None, b_law=0.0, kp2: float = 0.0) -> None:
+        """``n``: None for one trial (floats), else the number of cases (arrays); ``b_law``:
+        the law's damping at first contact (:meth:`CycleParams.initial_damping`), ``kp2``
+        its force gain."""
         known = math.nan if surface is None else float(surface)
         if n is None:
             self.phase, self.v_cmd, self.in_contact, self.run = PHASE_APPROACH, 0.0, False, 0
@@ -122,6 +146,8 @@ class CycleState:
             self.ref_t0, self.ref_s0, self.ref_v0 = t_start, 0.0, 0.0
             self.clamp_run, self.last_force, self.last_force_t = 0, 0.0, -math.inf
             self.x_fd = x_fd
+            self.b_law = self.b_target = float(b_law)
+            self.kp2_law = self.kp2_target = float(kp2)
             self.out_v = self.out_x_d = self.out_f_c = self.out_bv = self.v_raw = 0.0
             self.out_stop, self.out_x, self.out_contact = GO, math.nan, False
             return
@@ -135,6 +161,10 @@ class CycleState:
         self.clamp_run = np.zeros(n, dtype=np.int64)
         self.last_force, self.last_force_t = np.zeros(n), f(n, -math.inf)
         self.x_fd = f(n, x_fd)
+        self.b_law = np.array(np.broadcast_to(b_law, (n,)), dtype=float)
+        self.b_target = self.b_law.copy()
+        self.kp2_law = np.full(n, float(kp2))
+        self.kp2_target = self.kp2_law.copy()
         self.out_v, self.out_x_d, self.out_f_c = np.zeros(n), np.zeros(n), np.zeros(n)
         self.out_bv, self.v_raw = np.zeros(n), np.zeros(n)
         self.out_stop, self.out_x = np.zeros(n, dtype=np.int64), f(n, math.nan)
@@ -157,7 +187,9 @@ class CycleHooks(Protocol):
 
     def learn(self, mask, x, xdot, force):
         """Feed the estimator one sample (penetration [m], its rate [m/s], force [N] at the
-        force's time); the new ``x_fd`` [m] of those elements (elsewhere: anything)."""
+        force's time); ``(x_fd [m], k_hat [N/m], k_rel)`` of those elements after it (the set
+        point, the stiffness estimate and its relative 95 % half-width; elsewhere:
+        anything)."""
 
     def slide_check(self, st: CycleState, force_ok, holding):
         """A slide's normal estimate before the hold's end: a stop code (0 none)."""
@@ -318,7 +350,15 @@ def cycle(st: CycleState, p: CycleParams, hooks: CycleHooks, xp: Elementwise, t,
         & (force_t > st.last_force_t)
     if xp.any(learn):
         st.last_force_t = w(learn, force_t, st.last_force_t)
-        st.x_fd = w(learn, hooks.learn(learn, s_f - st.surface, sdot_f, force), st.x_fd)
+        x_fd, k_hat, k_rel = hooks.learn(learn, s_f - st.surface, sdot_f, force)
+        st.x_fd = w(learn, x_fd, st.x_fd)
+        sch = p.schedule
+        if sch is not None:   # a usable estimate moves the schedule's target
+            use = learn & (k_rel <= p.schedule_rel)
+            k_use = xp.clip(k_hat, sch.k_lo / RANGE_MARGIN, sch.k_hi * RANGE_MARGIN)
+            st.b_target = w(use, schedule_damping(k_use, sch, xp), st.b_target)
+            st.kp2_target = w(use, schedule_kp2(k_use, sch.kp2, sch.k_ref, xp),
+                              st.kp2_target)
     xdot = st.v_cmd if p.command_velocity else sdot
     # the retract law, or the control law and the admittance step
     retracting = live & (st.phase == PHASE_RETRACT)
@@ -338,12 +378,17 @@ def cycle(st: CycleState, p: CycleParams, hooks: CycleHooks, xp: Elementwise, t,
         live = live & not_(retracting)
         if not xp.any(live):
             return
-    in_law = holding & in_contact
+    in_law = live & holding & in_contact
     free = live & not_(in_law)
     g = gains
     if xp.any(in_law):
+        if p.schedule is not None:   # towards the target, by at most a factor RATE a cycle
+            st.b_law = w(in_law, xp.clip(st.b_target, st.b_law / RATE, st.b_law * RATE),
+                         st.b_law)
+            st.kp2_law = w(in_law, xp.clip(st.kp2_target, st.kp2_law / RATE,
+                                           st.kp2_law * RATE), st.kp2_law)
         bv = semi_active_damping(x, st.x_fd, g.lam, g.bv_max, in_law, xp)
-        f_c = contact_force_command(g.force_setpoint, g.kp2, g.bf, bv, force, xdot)
+        f_c = contact_force_command(g.force_setpoint, st.kp2_law, st.b_law, bv, force, xdot)
     else:
         bv = f_c = 0.0
     if xp.any(free):
@@ -352,7 +397,7 @@ def cycle(st: CycleState, p: CycleParams, hooks: CycleHooks, xp: Elementwise, t,
         f_c = w(in_law, f_c, free_motion_force(g.mass, g.kp1, g.kd, s, xdot, xr, vr, ar))
     else:
         xr = 0.0
-    damping = w(in_law, g.bf + bv, g.kd)
+    damping = w(in_law, st.b_law + bv, g.kd)
     v = admittance_step(st.v_cmd, f_c, w(in_contact, force, 0.0), g.mass, p.period, damping,
                         g.integrator)
     f_c = integrated_force(f_c, damping, st.v_cmd, v, g.integrator)

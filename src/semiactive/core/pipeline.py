@@ -84,7 +84,9 @@ class CycleResult(NamedTuple):
     [N s/m]; x_fd: force set point position [m]; estimate: current impedance estimate; v_tan: the
     tangential TCP speed of a slide (3,), base frame [m/s]; normal: the unit inward normal
     the force law acts along (base frame); path_s: slide reference arc length [m]; path_err:
-    distance from the slide reference in the task plane [m] (NaN outside a slide).
+    distance from the slide reference in the task plane [m] (NaN outside a slide); kp2_law,
+    b_law: the contact law's force gain and damping [N s/m] (kp2 and b_f, or the scheduled
+    ones).
     """
 
     v_cmd: float
@@ -101,6 +103,8 @@ class CycleResult(NamedTuple):
     normal: tuple[float, float, float] = (0.0, 0.0, 0.0)
     path_s: float = math.nan
     path_err: float = math.nan
+    kp2_law: float = math.nan
+    b_law: float = math.nan
 
 
 class ContactPipeline:
@@ -110,11 +114,13 @@ class ContactPipeline:
     and surface fit, the estimator, and a slide's normal estimate and tangential motion."""
 
     def __init__(self, cfg, estimator, start_time: float = 0.0, noise_sigma: float = 0.0,
-                 tcp_offset: float = 0.0) -> None:
+                 tcp_offset: float = 0.0, schedule_estimator=None) -> None:
         """``noise_sigma``: the tare's noise on the contact axis [N] (phase 0), which sets
         the contact detector's level and the sensor check's; ``start_time`` [s]: when the
         motion starts; ``tcp_offset`` [N]: the robot's own force estimate at the tare (the
-        sensor check compares changes from it)."""
+        sensor check compares changes from it); ``schedule_estimator``: the estimator whose
+        k sets a scheduled law's damping (:func:`~semiactive.estimation.build.
+        build_schedule_estimator`; None: the main one's)."""
         self.cfg = cfg
         self.period = 1.0 / cfg.trial.rate_hz
         # the configured gains; b_v capped where the integrator needs it (control.bv_limit,
@@ -132,10 +138,12 @@ class ContactPipeline:
         self._set_point = SetPoint(self.gains.force_setpoint, float(lc.z0[0]), lc.k_min,
                                    lc.k_max)
         self.est = estimator.estimate
+        self.schedule_estimator = schedule_estimator
         self.params = CycleParams.from_config(cfg, self.gains, self.detector.levels,
                                               start_time)
         self.state = CycleState(None, start_time, self._set_point(self.est),
-                                tc.surface_distance)
+                                tc.surface_distance, self.params.initial_damping(),
+                                self.gains.kp2)
         self.t0 = start_time
         self.stop_reason: str | None = None
         self.error: str | None = None  # why the sensor check stopped the trial
@@ -249,9 +257,11 @@ class ContactPipeline:
         self.detector.surface = s = self.detector.fit_surface(s_f)
         return s
 
-    def learn(self, mask, x: float, xdot: float, force: float) -> float:
-        self.est = self.estimator.update(x, xdot, force)
-        return self._set_point(self.est)
+    def learn(self, mask, x: float, xdot: float, force: float):
+        self.est = est = self.estimator.update(x, xdot, force)
+        sch = est if self.schedule_estimator is None \
+            else self.schedule_estimator.update(x, xdot, force)
+        return self._set_point(est), sch.k, sch.k_rel
 
     def slide_check(self, st: CycleState, force_ok: bool, holding: bool) -> int:
         m = self._m
@@ -296,10 +306,12 @@ class ContactPipeline:
         return self.gains.force_setpoint / x_fd if x_fd > 0.0 else math.inf
 
     def _result(self, v, reason, in_contact, x, x_d, f_c, bv) -> CycleResult:
-        st = self._slide_step if self.state.phase == PHASE_SLIDE else None
+        s = self.state
+        st = self._slide_step if s.phase == PHASE_SLIDE else None
         if st is None:
-            return CycleResult(v, self.state.phase, reason, in_contact, x, x_d, f_c, bv,
-                               self.state.x_fd, self.est, _NO_MOTION, self._normal_t)
-        return CycleResult(v, self.state.phase, reason, in_contact, x, x_d, f_c, bv,
-                           self.state.x_fd, self.est, self._tangential, self._normal_t,
-                           st.path_s, st.path_err)
+            return CycleResult(v, s.phase, reason, in_contact, x, x_d, f_c, bv, s.x_fd,
+                               self.est, _NO_MOTION, self._normal_t, math.nan, math.nan,
+                               s.kp2_law, s.b_law)
+        return CycleResult(v, s.phase, reason, in_contact, x, x_d, f_c, bv, s.x_fd, self.est,
+                           self._tangential, self._normal_t, st.path_s, st.path_err,
+                           s.kp2_law, s.b_law)

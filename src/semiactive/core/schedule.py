@@ -11,8 +11,9 @@ stiffer surface (it rings or bounces), too much for a softer one (it creeps).
 
 The design: for each stiffness ``k`` the damping ``b*(k)`` that minimises the spectral
 radius of the sampled loop (the semi-implicit admittance step, ``M``, ``kp2``, the control
-period and the configured loop delay, :func:`semiactive.core.loop_model.loop_delay_cycles`;
-the environment's own damping taken as 0, which the controller does not know). At that
+period and the loop delay, :func:`design_delay_cycles`: the configured one plus the delay
+margin ``check`` covers; the environment's own damping taken as 0, which the controller does
+not know). At that
 damping the dominant poles meet on the positive real axis: the loop is critically damped,
 as fast as it can be without overshoot in the linear model. ``b*`` is tabulated on a
 logarithmic grid of stiffness and interpolated linearly in log-log (:class:`DampingSchedule`).
@@ -38,13 +39,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from semiactive.config.rules import loop_delay
+import numpy as np
+
 from semiactive.core.control import SEMI_IMPLICIT
 from semiactive.core.loop_model import admittance_matrix, loop_delay_cycles, spectral_radius
 from semiactive.numeric.elementwise import SCALAR, Elementwise, elementwise
 
-__all__ = ["RANGE_MARGIN", "RATE", "DampingSchedule", "max_approach_speed",
-           "optimal_damping", "reaction_time", "schedule_damping"]
+__all__ = ["RANGE_MARGIN", "RATE", "DampingSchedule", "detection_time", "impact_peak",
+           "max_approach_speed", "optimal_damping", "schedule_damping", "schedule_kp2"]
 
 #: the schedule's table reaches this factor beyond the declared range on both sides
 RANGE_MARGIN = 2.0
@@ -54,6 +56,15 @@ RATE = 2.0
 POINTS = 33
 #: the search interval of the damping [N s/m]
 B_LO, B_HI = 1.0, 1e8
+
+
+def design_delay_cycles(cfg) -> float:
+    """The loop delay the schedule is designed for, in control periods: the configured one
+    (:func:`semiactive.core.loop_model.loop_delay_cycles`) plus the uncertainty ``check``
+    covers, ``safety.check_delay_ticks`` robot ticks (a robust design: at the nominal delay
+    it is a little overdamped)."""
+    return loop_delay_cycles(cfg) + cfg.safety.check_delay_ticks * cfg.robot_period() \
+        * cfg.trial.rate_hz
 
 
 def optimal_damping(mass: float, kp2: float, k: float, period: float, delay: float,
@@ -83,13 +94,17 @@ def optimal_damping(mass: float, kp2: float, k: float, period: float, delay: flo
 @dataclass(frozen=True)
 class DampingSchedule:
     """``b*(k)`` tabulated: ``log_k0`` (the grid's first ln k), ``step`` (its spacing in ln
-    k), ``log_b`` (ln b* at each knot), and the declared range ``k_lo``, ``k_hi`` [N/m]."""
+    k), ``log_b`` (ln b* at each knot), the declared range ``k_lo``, ``k_hi`` [N/m], the
+    configured ``kp2`` and ``k_ref`` [N/m], below which :func:`schedule_kp2` raises the force
+    gain (the stiff end: every surface of the range then gets its loop dynamics)."""
 
     log_k0: float
     step: float
     log_b: tuple[float, ...]
     k_lo: float
     k_hi: float
+    kp2: float
+    k_ref: float
 
     @classmethod
     def from_config(cls, cfg, k_lo: float, k_hi: float, points: int = POINTS
@@ -99,11 +114,15 @@ class DampingSchedule:
         c = cfg.controller
         lo, hi = math.log(k_lo / RANGE_MARGIN), math.log(k_hi * RANGE_MARGIN)
         step = (hi - lo) / (points - 1)
-        delay, period = loop_delay_cycles(cfg), 1.0 / cfg.trial.rate_hz
-        log_b = tuple(math.log(optimal_damping(c.mass, c.kp2, math.exp(lo + i * step),
-                                               period, delay, c.integrator))
-                      for i in range(points))
-        return cls(lo, step, log_b, float(k_lo), float(k_hi))
+        delay, period = design_delay_cycles(cfg), 1.0 / cfg.trial.rate_hz
+        k_ref = float(k_hi)
+        log_b = []
+        for i in range(points):
+            k = math.exp(lo + i * step)
+            kp2 = schedule_kp2.scalar(k, c.kp2, k_ref)
+            log_b.append(math.log(optimal_damping(c.mass, kp2, k, period, delay,
+                                                  c.integrator)))
+        return cls(lo, step, tuple(log_b), float(k_lo), float(k_hi), float(c.kp2), k_ref)
 
     @property
     def b_safe(self) -> float:
@@ -123,26 +142,58 @@ def schedule_damping(k, sch: DampingSchedule, xp: Elementwise = SCALAR):
     return xp.exp(lb + (u - i) * (xp.take(sch.log_b, i + 1) - lb))
 
 
-def reaction_time(cfg, k: float, speed: float) -> float:
+@elementwise
+def schedule_kp2(k, kp2: float, k_ref: float, xp: Elementwise = SCALAR):
+    """The force gain at stiffness ``k`` [N/m]: the configured ``kp2``, raised below
+    ``k_ref`` so that the loop stiffness ``(1 + kp2) k`` stays at least ``(1 + kp2) k_ref``: a
+    softer surface then gets the dynamics of ``k_ref`` (the virtual mass no longer slows
+    it), with the damping scaled with it. Elementwise."""
+    return xp.maximum(kp2, (1.0 + kp2) * k_ref / xp.clip(k, 1e-9, math.inf) - 1.0)
+
+
+def detection_time(cfg, k: float, speed: float) -> float:
     """How long [s] after the tool touches a surface of stiffness ``k`` [N/m] at ``speed``
-    [m/s] its command changes: the force reaching the contact threshold, a sensor period for
-    the sample that shows it, a control period for the cycle that reads it, and the loop
-    delay (:func:`semiactive.config.rules.loop_delay`: latency, filter, transport, tick)."""
-    tc = cfg.trial
-    return (tc.contact_threshold / (k * speed) + 1.0 / cfg.sensor.rate_hz + 1.0 / tc.rate_hz
-            + loop_delay(cfg))
+    [m/s] the contact law takes over: the force reaching the contact threshold and a sensor
+    period for the sample that shows it (the loop delay is in the loop model)."""
+    return cfg.trial.contact_threshold / (k * speed) + 1.0 / cfg.sensor.rate_hz
 
 
-def max_approach_speed(cfg, k_hi: float, overshoot: float) -> float:
-    """The largest approach speed [m/s] at which a surface of stiffness ``k_hi`` [N/m] is met
-    within ``(1 + overshoot) F_d`` (module docstring): ``v tau + v^2 / (2 a) <= (1 +
-    overshoot) F_d / k_hi`` with ``tau`` the :func:`reaction_time` (its threshold term
-    evaluated at the bound itself, by fixed-point iteration) and ``a`` the speedL
-    acceleration."""
-    depth = (1.0 + overshoot) * cfg.controller.force_setpoint / k_hi
-    a = cfg.robot.acceleration
-    v = 0.01
-    for _ in range(30):
-        tau = reaction_time(cfg, k_hi, v)
-        v = a * (-tau + math.sqrt(tau * tau + 2.0 * depth / a))
-    return v
+def impact_peak(cfg, schedule: DampingSchedule, speed: float, extra_delay: float = 0.0,
+                cycles: int = 400) -> float:
+    """The peak force [N] at the stiff end of ``schedule``'s range when the tool arrives at
+    ``speed`` [m/s], by the sampled loop model (:func:`semiactive.core.loop_model.
+    admittance_matrix` at ``b*(k_hi)``, the configured kp2, the loop delay plus
+    ``extra_delay`` [s]): the contact law takes over :func:`detection_time` after the touch,
+    with the tool in at ``speed`` times that and every command in flight at ``speed``. The
+    speedL acceleration limit is not in the model (it only lengthens the braking)."""
+    c, k = cfg.controller, schedule.k_hi
+    period = 1.0 / cfg.trial.rate_hz
+    delay = loop_delay_cycles(cfg) + extra_delay / period
+    A = admittance_matrix(c.mass, c.kp2, schedule.b_safe, k, 0.0, period, delay, "command",
+                          c.integrator)
+    x_eq = c.force_setpoint / k
+    state = np.full(A.shape[0], speed)
+    state[0] = speed * detection_time(cfg, k, speed) - x_eq
+    peak = state[0]
+    for _ in range(cycles):
+        state = A @ state
+        peak = max(peak, state[0])
+    return k * (x_eq + peak)
+
+
+def max_approach_speed(cfg, schedule: DampingSchedule, overshoot_pct: float,
+                       extra_delay: float = 0.0) -> float:
+    """The largest approach speed [m/s] whose :func:`impact_peak` stays within ``(1 +
+    overshoot_pct / 100) F_d`` at the stiff end of the declared range (bisection; the peak
+    grows with the speed)."""
+    limit = (1.0 + overshoot_pct / 100.0) * cfg.controller.force_setpoint
+    lo, hi = 1e-4, 2.0
+    if impact_peak(cfg, schedule, lo, extra_delay) > limit:
+        return 0.0
+    for _ in range(40):
+        mid = math.sqrt(lo * hi)
+        if impact_peak(cfg, schedule, mid, extra_delay) <= limit:
+            lo = mid
+        else:
+            hi = mid
+    return lo

@@ -9,7 +9,7 @@ from semiactive.estimation.estimators import (
     WindowedEstimator,
 )
 
-__all__ = ["build_estimator"]
+__all__ = ["build_estimator", "build_schedule_estimator"]
 
 
 def build_estimator(cfg, truth_stiffness: float | None = None):
@@ -36,3 +36,16 @@ def build_estimator(cfg, truth_stiffness: float | None = None):
     if lc.method == "fixed":
         return FixedEstimator(lc.stiffness if lc.stiffness is not None else lc.z0[0], 0.0)
     return FixedEstimator(lc.z0[0], lc.z0[1])
+
+
+def build_schedule_estimator(cfg, truth_stiffness: float | None = None):
+    """The estimate the damping schedule of ``controller.law: scheduled`` uses, or None
+    when the law has no schedule: for a learning method the windowed fit of (k, b) without
+    a surface offset, fed the same samples (the detected surface is close enough for a
+    schedule that tolerates tens of percent, and two parameters are known after a few
+    samples where three take hundreds); for a constant method the constant itself."""
+    if cfg.controller.law != "scheduled":
+        return None
+    if cfg.learning.method in ("lbfgs", "rls"):
+        return WindowedEstimator(z0=tuple(cfg.learning.z0), window=0, offset=False)
+    return build_estimator(cfg, truth_stiffness)

@@ -41,6 +41,7 @@ __all__ = [
     "check_z0",
     "make_estimate",
     "ratio_ok",
+    "relative_half_width",
     "valid_sample",
 ]
 
@@ -81,6 +82,9 @@ class Estimate(NamedTuple):
     """Valid contact samples used since reset."""
     trusted: bool
     """Latched True once enough samples and bounded uncertainty (module docstring)."""
+    k_rel: float = math.inf
+    """The 95 % half-width of k relative to k, now (0: known exactly; inf: not known; the
+    damping schedule uses the estimate once it is small enough)."""
 
 
 class Estimator(Protocol):
@@ -135,14 +139,15 @@ class EstimatorBase:
         raise NotImplementedError
 
 
-def make_estimate(z: Sequence[float], offset: bool, samples: int, trusted: bool) -> Estimate:
+def make_estimate(z: Sequence[float], offset: bool, samples: int, trusted: bool,
+                  k_rel: float = math.inf) -> Estimate:
     k, b = z[0], z[1]
     x0 = 0.0
     if offset and k != 0.0 and math.isfinite(k):
         x0 = -z[2] / k
         if not math.isfinite(x0):
             x0 = 0.0
-    return Estimate(k, b, x0, samples, trusted)
+    return Estimate(k, b, x0, samples, trusted, k_rel)
 
 
 def check_z0(z0: Sequence[float], offset: bool) -> list[float]:
@@ -155,6 +160,14 @@ def check_z0(z0: Sequence[float], offset: bool) -> list[float]:
     return z
 
 
+def relative_half_width(k: float, var_k: float) -> float:
+    """The 95 % half-width of ``k`` relative to ``k`` for its variance ``var_k`` (inf for a
+    k that is not finite and positive)."""
+    if not (math.isfinite(k) and k > 0.0 and math.isfinite(var_k)):
+        return math.inf
+    return Z95 * math.sqrt(max(var_k, 0.0)) / k
+
+
 def ratio_ok(k: float, var_k: float, trust_rel: float) -> bool:
-    return math.isfinite(k) and k > 0.0 and Z95 * math.sqrt(max(var_k, 0.0)) <= trust_rel * k
+    return relative_half_width(k, var_k) <= trust_rel
 

@@ -52,7 +52,7 @@ from semiactive.estimation.estimate import (
     EstimatorBase,
     check_z0,
     make_estimate,
-    ratio_ok,
+    relative_half_width,
     valid_sample,
 )
 from semiactive.estimation.lsq import RunningSums, spd_solve
@@ -147,11 +147,12 @@ class RlsEstimator(EstimatorBase):
         self._s2 = 0.0
         self._ns2 = 0
         self._trusted = False
+        self._k_rel = math.inf
         self._est = self._make()
 
     def _make(self) -> Estimate:
         z = [self._th[i] * self._sc[i] for i in range(len(self._th))]
-        return make_estimate(z, self.offset, self._samples, self._trusted)
+        return make_estimate(z, self.offset, self._samples, self._trusted, self._k_rel)
 
     def _add(self, x: float, xdot: float, force: float) -> Estimate:
         sc = self._sc
@@ -184,11 +185,12 @@ class RlsEstimator(EstimatorBase):
         if self._samples > p:
             self._ns2 += 1
             self._s2 += (e * e * lam / den - self._s2) / min(self._ns2, 100)
-        if not self._trusted and self._samples >= self.trust_samples and self._ns2 > 0:
+        self._k_rel = math.inf
+        if self._ns2 > 0:
             s2 = max(self._s2, self.noise_floor**2)
-            self._trusted = ratio_ok(
-                th_new[0] * sc[0], s2 * p_new[0][0] * sc[0] ** 2, self.trust_rel
-            )
+            self._k_rel = relative_half_width(th_new[0] * sc[0], s2 * p_new[0][0] * sc[0] ** 2)
+            if not self._trusted and self._samples >= self.trust_samples:
+                self._trusted = self._k_rel <= self.trust_rel
         self._est = self._make()
         return self._est
 
@@ -227,13 +229,16 @@ class BatchLeastSquares(EstimatorBase):
         s = self._sums
         s.add(float(x), float(xdot), float(force))
         sol = spd_solve(s.matrix(), s.vector())
+        k_rel = math.inf
         if sol is not None and all(math.isfinite(v) for v in sol[0]):
             self._z = sol[0]
             nf = len(self._z)
-            if not self._trusted and s.n >= self.trust_samples and s.n > nf:
+            if s.n > nf:
                 s2 = max(s.cost(self._z) / (s.n - nf), self.noise_floor**2)
-                self._trusted = ratio_ok(self._z[0], s2 * sol[1][0], self.trust_rel)
-        self._est = make_estimate(self._z, self.offset, s.n, self._trusted)
+                k_rel = relative_half_width(self._z[0], s2 * sol[1][0])
+                if not self._trusted and s.n >= self.trust_samples:
+                    self._trusted = k_rel <= self.trust_rel
+        self._est = make_estimate(self._z, self.offset, s.n, self._trusted, k_rel)
         return self._est
 
 
@@ -245,9 +250,9 @@ class FixedEstimator(EstimatorBase):
         self.reset()
 
     def reset(self) -> None:
-        self._est = Estimate(self.k, self.b, 0.0, 0, True)
+        self._est = Estimate(self.k, self.b, 0.0, 0, True, 0.0)
 
     def _add(self, x: float, xdot: float, force: float) -> Estimate:
-        self._est = Estimate(self.k, self.b, 0.0, self._est.samples + 1, True)
+        self._est = Estimate(self.k, self.b, 0.0, self._est.samples + 1, True, 0.0)
         return self._est
 

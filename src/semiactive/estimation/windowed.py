@@ -36,6 +36,7 @@ best-excited window once the transient has left it (vacuous for ``window = 0``).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -56,7 +57,7 @@ from semiactive.estimation.estimate import (
 from semiactive.estimation.lsq import MIN_INFO, RunningSums, add_sample, conditional_info
 from semiactive.numeric.elementwise import ARRAY, SCALAR, Elementwise, elementwise
 
-__all__ = ["RIDGE", "WindowedBatch", "WindowedEstimator", "windowed_fit"]
+__all__ = ["RIDGE", "WindowedBatch", "WindowedEstimator", "k_precision", "windowed_fit"]
 
 #: ridge on the unit diagonal of the Jacobi-scaled normal equations where they are singular
 #: (module docstring)
@@ -119,22 +120,21 @@ def windowed_fit(s, k, b, c, offset: bool, gate_x: float, gate_xdot: float, info
 
 
 @elementwise
-def trust_now(s, k, b, c, var_k, nf, free_k, trust_samples: int, trust_rel: float,
-              noise_floor: float, xp: Elementwise = SCALAR):
-    """The trust rule on one fit (``semiactive.estimation.estimate``) of the sums ``s``: k
-    estimated, at least ``trust_samples`` samples and more than free parameters, and the 95 %
-    half-width of k, ``Z95 sqrt(s^2 var_k)`` with ``s^2 = max(J(z) / (n - nf),
-    noise_floor^2)`` (J the windowed cost at the fit), within ``trust_rel`` of k.
-    Elementwise."""
+def k_precision(s, k, b, c, var_k, nf, free_k, noise_floor: float,
+                xp: Elementwise = SCALAR):
+    """The 95 % half-width of k relative to k after a fit of the sums ``s``:
+    ``Z95 sqrt(s^2 var_k) / k`` with ``s^2 = max(J(z) / (n - nf), noise_floor^2)`` (J the
+    windowed cost at the fit); inf while k is not estimated, not positive or there are no
+    more samples than free parameters. Elementwise."""
     n = s.n
     cost = s.ff - 2.0 * (k * s.xf + b * s.vf + c * s.f) + k * k * s.xx + b * b * s.vv \
         + c * c * n + 2.0 * (k * b * s.xv + k * c * s.x + b * c * s.v)
     cost = xp.maximum(cost, 0.0)
-    enough = free_k & (n >= trust_samples) & (n > nf)
     dof = xp.maximum(n - nf, 1)
     s2 = xp.maximum(cost / dof, noise_floor * noise_floor)
     half = Z95 * xp.sqrt(xp.maximum(s2 * var_k, 0.0))
-    return enough & xp.isfinite(k) & (k > 0.0) & (half <= trust_rel * k)
+    known = free_k & (n > nf) & xp.isfinite(k) & (k > 0.0) & xp.isfinite(half)
+    return xp.where(known, half / xp.where(known, k, 1.0), math.inf)
 
 
 class WindowedEstimator(EstimatorBase):
@@ -225,11 +225,10 @@ class WindowedEstimator(EstimatorBase):
             s, k, b, c, self.offset, self.gate_x, self.gate_xdot, self._informed(0),
             self._informed(1))
         self._z = [k, b, c]
+        k_rel = k_precision.scalar(s, k, b, c, var_k, nf, free_k, self.noise_floor)
         if not self._trusted:
-            self._trusted = trust_now.scalar(s, k, b, c, var_k, nf, free_k,
-                                             self.trust_samples, self.trust_rel,
-                                             self.noise_floor)
-        self._est = make_estimate(self._z, self.offset, self._samples, self._trusted)
+            self._trusted = s.n >= self.trust_samples and k_rel <= self.trust_rel
+        self._est = make_estimate(self._z, self.offset, self._samples, self._trusted, k_rel)
         return self._est
 
 
@@ -250,6 +249,7 @@ class WindowedBatch:
         self.z = [np.full(n, v) for v in z]
         self.samples = np.zeros(n, dtype=np.int64)
         self.trusted = np.zeros(n, dtype=bool)
+        self.k_rel = np.full(n, math.inf)
 
     @classmethod
     def like(cls, est: WindowedEstimator, n: int) -> WindowedBatch:
@@ -272,8 +272,9 @@ class WindowedBatch:
             kn, bn, cn, free_k, var_k, nf = windowed_fit(
                 s, k, b, c, self.offset, self.gate_x, self.gate_xdot, True, True, ARRAY)
             self.z = [np.where(mask, kn, k), np.where(mask, bn, b), np.where(mask, cn, c)]
-            now = trust_now(s, kn, bn, cn, var_k, nf, free_k, *self.trust, ARRAY)
-            self.trusted |= mask & now
+            rel = k_precision(s, kn, bn, cn, var_k, nf, free_k, self.trust[2], ARRAY)
+            self.k_rel = np.where(mask, rel, self.k_rel)
+            self.trusted |= mask & (s.n >= self.trust[0]) & (rel <= self.trust[1])
 
     @property
     def k(self) -> np.ndarray:

@@ -149,6 +149,7 @@ class Trial:
     heartbeat: Callable[[], None] = lambda: None
     out: LoopOutcome = field(default_factory=LoopOutcome)
     tcp_offset: float = 0.0
+    schedule_estimator: object = None
 
     @property
     def period(self) -> float:
@@ -166,8 +167,10 @@ def run_loop(cfg, robot: RobotPort, sensor: SensorPort, clock: Clock, rec: RowSi
              force_delay: float, interrupts: Callable[[], int] = lambda: 0,
              progress: Callable[..., None] | None = None,
              on_start: Callable[[LoopOutcome], None] | None = None,
-             heartbeat: Callable[[], None] = lambda: None) -> LoopOutcome:
+             heartbeat: Callable[[], None] = lambda: None,
+             schedule_estimator=None) -> LoopOutcome:
     """Run one trial through the ports; rows go to ``rec``. Returns the outcome.
+    ``schedule_estimator``: see :class:`~semiactive.core.pipeline.ContactPipeline`.
 
     ``force_delay`` [s]: how long before its arrival a sample was measured (sensor latency +
     filter delay), as the world knows it. ``interrupts()`` counts the operator's stop
@@ -183,7 +186,8 @@ def run_loop(cfg, robot: RobotPort, sensor: SensorPort, clock: Clock, rec: RowSi
     out = LoopOutcome(t0=t0)
     start = robot.read()
     trial = Trial(cfg, robot, sensor, clock, rec, Meter(cfg, start.pose, force_delay, t0),
-                  RemoteClock(), estimator, interrupts, heartbeat, out)
+                  RemoteClock(), estimator, interrupts, heartbeat, out,
+                  schedule_estimator=schedule_estimator)
     try:
         reason = tare(trial)
         if on_start is not None:
@@ -235,7 +239,8 @@ def _cycles(trial: Trial, progress) -> str | None:
     out.first_motion_t = t_start - t0
     bound = t_start + trial_time_bound(cfg)
     pipe = ContactPipeline(cfg, trial.estimator, start_time=t_start - t0,
-                           noise_sigma=out.noise_sigma, tcp_offset=trial.tcp_offset)
+                           noise_sigma=out.noise_sigma, tcp_offset=trial.tcp_offset,
+                           schedule_estimator=trial.schedule_estimator)
     sliding = pipe.slide is not None
     meter.follow_normal = sliding
     last_counter = None

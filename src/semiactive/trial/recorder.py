@@ -46,6 +46,8 @@ SCALAR_COLUMNS = (
     "path_s",     # slide: reference arc length along the path [m] (nan outside a slide)
     "path_err",   # slide: distance from the reference in the task plane [m]
     "F_t",        # force across the normal (friction) [N]
+    "kp2_law",    # the contact law's force gain (kp2, or the scheduled one) [-]
+    "b_law",      # the contact law's damping (b_f, or the scheduled one) [N s/m]
 )
 COLUMNS: tuple[str, ...] = ("timestamp",) + tuple(
     f"{name}_{i}" for name in VECTOR_COLUMNS for i in range(6)) + SCALAR_COLUMNS

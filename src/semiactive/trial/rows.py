@@ -18,6 +18,7 @@ class PlaceholderResult:
         self.in_contact = False
         self.normal = (math.nan, math.nan, math.nan)
         self.path_s = self.path_err = math.nan
+        self.kp2_law = self.b_law = math.nan
 
 
 def trial_row(t, pose, speed, wrench, cmd, s, sdot, force, res, fd, age, step_us,
@@ -43,4 +44,4 @@ def trial_row(t, pose, speed, wrench, cmd, s, sdot, force, res, fd, age, step_us
             + [s, res.x, sdot, force, res.f_c, fd, res.x_d, res.x_fd, res.bv, res.v_cmd,
                est.k, est.b, est.x0, float(res.phase), float(res.in_contact), age, step_us,
                state_t, float(n[0]), float(n[1]), float(n[2]), res.path_s, res.path_err,
-               f_t])
+               f_t, res.kp2_law, res.b_law])

@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from semiactive.config import Config
-from semiactive.estimation.build import build_estimator
+from semiactive.estimation.build import build_estimator, build_schedule_estimator
 from semiactive.models.cell import contact_axis, work_cell
 from semiactive.models.environment import make_contact_model
 from semiactive.models.robot import START_POSITION as MODEL_START
@@ -351,7 +351,8 @@ def simulate(cfg: Config, seed: int | None = None, sensor_phase: float | None = 
     k_true = truth_stiffness(cfg)
     estimator = build_estimator(cfg, truth_stiffness=k_true)
     sink = ListSink()
-    outcome = run_loop(cfg, world, world, world, sink, estimator, sim_force_delay(cfg))
+    outcome = run_loop(cfg, world, world, world, sink, estimator, sim_force_delay(cfg),
+                       schedule_estimator=build_schedule_estimator(cfg, k_true))
     truth = dict(world.truth, stiffness=k_true)
     step_ns = [int(us * 1000.0) for us in outcome.step_us]
     table = np.frombuffer(sink.data, dtype=float).reshape(-1, len(COLUMNS))

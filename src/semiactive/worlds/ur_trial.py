@@ -27,7 +27,7 @@ from pathlib import Path
 
 from semiactive.config import Config, format_limits, limits_in_force
 from semiactive.core.control import imposed_limits
-from semiactive.estimation.build import build_estimator
+from semiactive.estimation.build import build_estimator, build_schedule_estimator
 from semiactive.models.sensor import filter_code_for, measurement_delay
 from semiactive.trial.console import LiveStatus, native_output_to
 from semiactive.trial.folder import (
@@ -349,7 +349,8 @@ def _run(cfg: Config, robot: URBackend, sensor, out: Path, progress: bool, sigs:
         outcome = run_loop(cfg, robot, sensor, MonotonicClock(), rec, estimator,
                            force_delay(cfg), interrupts=lambda: sigs.count,
                            progress=live.update if live.enabled else None, on_start=started,
-                           heartbeat=guard.beat)
+                           heartbeat=guard.beat,
+                           schedule_estimator=build_schedule_estimator(cfg))
     if outcome.error and outcome.stop_reason != "completed":
         print(f"error: {outcome.error}", file=sys.stderr)
     cols = read_csv(out / "trial.csv", METRIC_COLUMNS)

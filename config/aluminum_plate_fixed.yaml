@@ -1,0 +1,57 @@
+# The plate of config/aluminum_plate.yaml with the paper's law (eq. 9: fixed b_f plus
+# semi-active damping) tuned for one stiffness, 4000 N/m: what the shipped plate was before the
+# scheduled law; it overshoots ~11 % at 1.75x and stops on force_limit from ~5x
+# (docs/scheduled-law.md compares). Experiment 2 of Wang et al. 2020 (section 5.2).
+controller:
+  mass: 10.0
+  kp1: 1000.0
+  kd: 10.0
+  kp2: 10.0
+  # Not the paper's b_f = 400, lambda = 5e5 (Fig. 13): on a CB3 at 100 Hz they ring at
+  # 1.4 x the stiffness (`semiactive check`); found by `semiactive tune` over k_e x0.7..x1.4:
+  # 1.3 % overshoot, 1.2 s to settle (docs/paper-reproduction.md has both).
+  bf: 1000.0
+  lambda: 700000.0
+  bv_max: .inf
+  force_setpoint: 50.0
+  integrator: semi-implicit   # measured against explicit: docs/paper-reproduction.md
+learning:
+  method: lbfgs
+  z0: [50.0, 0.0]
+  delta1: 0.1
+  delta2: 0.5
+  epsilon: 1.0
+trial:
+  rate_hz: 100.0
+  approach_speed: 0.03
+  duration: 6.0
+safety:
+  check_stiffness_margin: 1.4   # no gain set settles over x0.5..x2 at 100 Hz on a CB3
+  max_force: 150.0
+  max_speed: 0.25     # the contact transient of the published gains peaks near 0.2 m/s
+  max_penetration: 0.02
+robot:
+  axis: [0.0, 0.0, -1.0]
+  profile: cb3
+  acceleration: 4.0    # speedL acceleration [m/s^2]: the published gains ask for ~3 m/s^2 in the
+                       # contact transient; at 1.5 the robot's acceleration limit turns the
+                       # lightly damped set point into a +/-4 N limit cycle (simulation)
+  start_distance: 0.03
+sensor:
+  kind: udp
+  rate_hz: 100.0
+# The plate itself is far stiffer than anything else in the loop: what the controller sees is
+# the series stiffness of plate, OptoForce HEX (an optical sensor with millimetre-scale
+# deflection at its 200 N range) and the UR10's joint and link compliance at the TCP.
+# The paper ran both b_f = 1800 and b_f = 400 (+ lambda = 5e5) at 100 Hz with M = 10 and
+# kp2 = 10; with the ~12 ms loop delay of a CB3 + OptoForce the b_f = 400 loop is only stable
+# below about 4.3e3 N/m and the b_f = 1800 loop below 1.5e4 N/m (`semiactive check`). So the
+# stiffness the paper's UR10 saw must have been of that order: we take 4e3 N/m (12.5 mm at
+# 50 N) and 40 N s/m.
+environment:
+  model: kelvin-voigt
+  stiffness: 4000.0
+  damping: 40.0
+  force_noise: 0.1
+simulation:
+  plant: speedl
