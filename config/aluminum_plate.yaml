@@ -11,7 +11,8 @@ controller:
   kp1: 1000.0
   kd: 10.0
   kp2: 10.0           # raised by the schedule below the stiff end of the range
-  lambda: 0.0         # the semi-active term slows the soft end (0.68 s): docs/scheduled-law.md
+  lambda: 0.0         # semi-active term off: on top of the schedule it trims the overshoot
+                      # (2.0 -> 1.2 %) and slows the soft end (0.21 -> 0.24 s)
   bv_max: .inf
   force_setpoint: 50.0
   integrator: semi-implicit   # measured against explicit: docs/paper-reproduction.md

@@ -11,7 +11,8 @@ controller:
   kp1: 1000.0
   kd: 10.0
   kp2: 10.0           # raised by the schedule below the stiff end of the range
-  lambda: 0.0         # the semi-active term slows the soft end (0.42 s): docs/scheduled-law.md
+  lambda: 0.0         # semi-active term off: on top of the schedule it only trims the
+                      # overshoot (2.7 -> 1.7 %), docs/scheduled-law.md
   bv_max: 300.0
   force_setpoint: 10.0
   integrator: semi-implicit   # measured against explicit: docs/paper-reproduction.md

@@ -11,6 +11,7 @@ import sys
 import pytest
 
 from semiactive.cli import main
+from semiactive.config import load
 from semiactive.trial.recorder import COLUMNS, read_csv
 
 pytestmark = pytest.mark.wire
@@ -35,7 +36,8 @@ def test_simulate_writes_the_trial_folder(tmp_path, capsys):
     assert list(cols) == list(COLUMNS) and (cols["phase"] != 0).sum() == summary["samples"]
     assert set(cols["phase"]) >= {0.0, 1.0, 2.0, 3.0}
     assert (out / "trial.png").stat().st_size > 10_000
-    assert json.loads((out / "trial.json").read_text())["config"]["controller"]["lambda"] == 9e5
+    assert json.loads((out / "trial.json").read_text())["config"]["controller"]["lambda"] == \
+        load("config/balloon.yaml").controller.lam
     assert main(["report", str(out), str(out)]) == 0
     assert "final_force_N" in capsys.readouterr().out
     assert main(["learn", str(out / "trial.csv")]) == 0
@@ -44,16 +46,16 @@ def test_simulate_writes_the_trial_folder(tmp_path, capsys):
 
 def test_check_exit_codes(capsys):
     nominal = ["--set", "safety.check_stiffness_margin=1", "--set", "safety.check_delay_ticks=0"]
-    assert main(["check", "config/balloon.yaml"] + nominal) == 0
+    assert main(["check", "config/balloon_fixed.yaml"] + nominal) == 0
     assert "verdict: STABLE" in capsys.readouterr().out
     # the paper's balloon gains bounce on a wall twice as stiff: the default margin says so
     paper = ["--set", "controller.lambda=2e4", "--set", "controller.bf=50",
              "--set", "controller.bv_max=.inf"]
-    assert main(["check", "config/balloon.yaml"] + paper) == 3
+    assert main(["check", "config/balloon_fixed.yaml"] + paper) == 3
     out = capsys.readouterr().out
     assert "verdict: UNSTABLE (decided by: nonlinear model: " in out
     assert "FAIL nonlinear model: bounce at k_e = 1000 N/m (x2)" in out
-    assert main(["check", "config/aluminum_plate.yaml", "--set", "controller.lambda=0",
+    assert main(["check", "config/aluminum_plate_fixed.yaml", "--set", "controller.lambda=0",
                  "--set", "controller.bf=1800", "--set", "environment.stiffness=1e5"]) == 3
 
 

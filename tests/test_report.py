@@ -23,7 +23,7 @@ def trials(tmp_path_factory):
     root = tmp_path_factory.mktemp("trials")
     out = []
     for name, over in (("paper", []), ("bf500", ["controller.lambda=0", "controller.bf=500"])):
-        cfg = load("config/balloon.yaml", ["trial.duration=2"] + over)
+        cfg = load("config/balloon_fixed.yaml", ["trial.duration=2"] + over)
         d = root / name
         write_sim_trial(cfg, simulate(cfg), d, plot=False)
         out.append(d)
@@ -55,7 +55,7 @@ def test_report_metrics_equal_summary_json(trials, tmp_path):
         assert rows["loop.step_us_p50"][j] == fmt(s["loop"]["step_us_p50"])
         assert collect([d])[0]["overshoot_pct"] == s["overshoot_pct"]
     assert rows["controller.lambda"] == ["900000", "0"]
-    assert rows["trial.config_name"] == ["balloon", "balloon"]  # from trial.json
+    assert rows["trial.config_name"] == ["balloon_fixed", "balloon_fixed"]  # from trial.json
     assert list(rows)[0] == "trial.config_name"  # identity first
 
 

@@ -315,7 +315,8 @@ def test_no_retract_motion_after_sensor_stall(tmp_path):
 def test_unstable_gains_refused_before_connecting(tmp_path):
     """`run` refuses what `check` calls unstable; nothing listens on this address."""
     out = tmp_path / "trial"
-    p = subprocess.run([sys.executable, "-m", "semiactive.cli", "run", str(BALLOON),
+    p = subprocess.run([sys.executable, "-m", "semiactive.cli", "run",
+                        str(ROOT / "config" / "balloon_fixed.yaml"),
                         "--robot", "127.0.0.169", "--yes", "--out", str(out),
                         "--set", "controller.bf=3000", "--set", "controller.lambda=0",
                         "--set", "controller.integrator=explicit"],

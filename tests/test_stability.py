@@ -45,9 +45,10 @@ def test_papers_plate_gains_fail_on_a_stiff_environment_and_with_delay():
 
 def test_max_stiffness_is_the_boundary():
     a = analyse(load("config/balloon_fixed.yaml"))
-    cfg = load("config/balloon_fixed.yaml", [f"environment.stiffness={a.max_stiffness_setpoint * 0.98}"])
+    k = a.max_stiffness_setpoint
+    cfg = load("config/balloon_fixed.yaml", [f"environment.stiffness={k * 0.98}"])
     assert analyse(cfg).radius_setpoint < 1.0
-    cfg = load("config/balloon_fixed.yaml", [f"environment.stiffness={a.max_stiffness_setpoint * 1.05}"])
+    cfg = load("config/balloon_fixed.yaml", [f"environment.stiffness={k * 1.05}"])
     assert analyse(cfg).radius_setpoint > 1.0
 
 

@@ -168,7 +168,7 @@ def test_progress_bar_only_on_a_terminal():
 def test_cli_tune_takes_set_and_overlay(tmp_path, capsys):
     from semiactive.cli import main
 
-    code = main(["tune", "config/aluminum_plate_fixed.yaml", "--set", "controller.integrator=explicit",
-                 "--sets", "50", "--out", str(tmp_path / "t")])
+    code = main(["tune", "config/aluminum_plate_fixed.yaml", "--set",
+                 "controller.integrator=explicit", "--sets", "50", "--out", str(tmp_path / "t")])
     assert code == 1
     assert "binding constraint is peak speed" in capsys.readouterr().out

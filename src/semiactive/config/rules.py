@@ -111,6 +111,10 @@ def check(cfg: Any, cell: CellLimits) -> None:
     if cfg.controller.law == "scheduled" and rng is None:
         raise ValueError("controller.law: scheduled needs trial.stiffness_range, the "
                          "stiffness [N/m] the surface may have")
+    if cfg.controller.law == "scheduled" and cfg.controller.integrator != "semi-implicit":
+        raise ValueError("controller.law: scheduled needs controller.integrator: "
+                         "semi-implicit (its dampings exceed what the explicit step keeps "
+                         "monotone, M/T)")
     if tc.release_threshold >= tc.contact_threshold:
         raise ValueError("trial.release_threshold: must be below trial.contact_threshold")
     if cfg.controller.force_setpoint >= cfg.safety.max_force:

@@ -31,6 +31,7 @@ inward) and counts as a contact loss.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import NamedTuple
 
@@ -167,6 +168,13 @@ class ContactPipeline:
                 self.normal_estimator = NormalEstimator(
                     self.axis, sl.normal_tau, self.period,
                     min_force=0.5 * cfg.controller.force_setpoint)
+
+    def begin(self, start_time: float) -> None:
+        """The motion starts at ``start_time`` [s, trial clock] (the approach reference and
+        the approach time limit count from it)."""
+        self.t0 = start_time
+        self.params = dataclasses.replace(self.params, t_start=start_time)
+        self.state.ref_t0 = start_time
 
     # -- what the loop and the tests read ---------------------------------------------------
     @property

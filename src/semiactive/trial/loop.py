@@ -232,15 +232,18 @@ def _cycles(trial: Trial, progress) -> str | None:
     measure, step the pipeline, send, record. Returns the stop reason."""
     cfg, robot, sensor, clock, meter, out = (trial.cfg, trial.robot, trial.sensor,
                                              trial.clock, trial.meter, trial.out)
+    period, t0 = trial.period, out.t0
+    # built before the watchdog is armed: a schedule's design takes tens of milliseconds,
+    # longer than the watchdog waits for the first command
+    pipe = ContactPipeline(cfg, trial.estimator, noise_sigma=out.noise_sigma,
+                           tcp_offset=trial.tcp_offset,
+                           schedule_estimator=trial.schedule_estimator)
     if not robot.arm_watchdog():
         raise RuntimeError("the robot's watchdog could not be armed; not moving")
-    period, t0 = trial.period, out.t0
     t_start = clock.now()
+    pipe.begin(t_start - t0)
     out.first_motion_t = t_start - t0
     bound = t_start + trial_time_bound(cfg)
-    pipe = ContactPipeline(cfg, trial.estimator, start_time=t_start - t0,
-                           noise_sigma=out.noise_sigma, tcp_offset=trial.tcp_offset,
-                           schedule_estimator=trial.schedule_estimator)
     sliding = pipe.slide is not None
     meter.follow_normal = sliding
     last_counter = None
