@@ -39,12 +39,18 @@ from semiactive.trial.metrics import trial_metrics
 from semiactive.worlds.sim import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
-#: gain family -> (config, small b_f, large b_f)
-FAMILIES = {"balloon": ("balloon", 50.0, 500.0), "plate": ("aluminum_plate", 400.0, 1800.0)}
+#: gain family -> (paper-law config, small b_f, large b_f); the scheduled column runs the
+#: shipped config of the family (config/balloon.yaml, config/aluminum_plate.yaml)
+FAMILIES = {"balloon": ("balloon_fixed", 50.0, 500.0),
+            "plate": ("aluminum_plate_fixed", 400.0, 1800.0)}
+SCHEDULED = {"balloon": "balloon", "plate": "aluminum_plate"}
 #: the paper's published semi-active gains of each family: lambda, b_f, bv_max (the shipped
 #: configs carry tuned gains instead; docs/paper-reproduction.md)
 PUBLISHED = {"balloon": (2e4, 50.0, math.inf), "plate": (5e5, 400.0, 1500.0)}
-CONTROLLERS = ("small b_f", "large b_f", "semi-active explicit", "semi-active semi-implicit")
+CONTROLLERS = ("small b_f", "large b_f", "semi-active explicit", "semi-active semi-implicit",
+               "scheduled")
+#: the paper's semi-active controllers (the claim's subject)
+SEMI_ACTIVE = CONTROLLERS[2:4]
 DELAYS = (0, 1, 2, 3)          # extra control periods of transport delay
 COMMON = ["trial.duration=3", "safety.max_travel=0.5", "safety.max_penetration=0.25"]
 OVERSHOOT_TOLERANCE = 1.0      # percentage points
@@ -55,7 +61,9 @@ def overrides(family: str, controller: str, k_e: float, delay_cycles: int, base)
     _, small, large = FAMILIES[family]
     delay = base.robot.transport_delay + delay_cycles / base.trial.rate_hz
     out = COMMON + [f"environment.stiffness={k_e}", f"robot.transport_delay={delay}"]
-    if controller == "small b_f":
+    if controller == "scheduled":
+        pass   # the shipped scheduled config as it is (its declared range, its gains)
+    elif controller == "small b_f":
         out += ["controller.lambda=0", f"controller.bf={small}"]
     elif controller == "large b_f":
         out += ["controller.lambda=0", f"controller.bf={large}"]
@@ -73,7 +81,7 @@ def run_point(family: str, controller: str, k_e: float, delay_cycles: int) -> di
     """One point over SEEDS: median overshoot [%] and settling [s] of the runs that completed
     and settled (settling None unless most did), the most contact losses, and the stop
     reason (``completed`` unless most runs stopped, else the commonest reason)."""
-    name = FAMILIES[family][0]
+    name = SCHEDULED[family] if controller == "scheduled" else FAMILIES[family][0]
     base = load(ROOT / f"config/{name}.yaml")
     cfg = load(ROOT / f"config/{name}.yaml",
                overrides(family, controller, k_e, delay_cycles, base))
@@ -179,11 +187,16 @@ def markdown(results: dict, k_grid) -> str:
              "point more (Fig. 13: \"same overshoot, faster convergence\"; `n/a` where the "
              "large b_f does not settle either); the weaker Fig. 10 claim holds where it "
              "settles with at most half the overshoot of the small b_f (`n/a` where the small "
-             f"b_f overshoots less than {OVERSHOOT_TOLERANCE:g} %).", ""]
+             f"b_f overshoots less than {OVERSHOOT_TOLERANCE:g} %). The `scheduled` column is "
+             "the shipped config of the family (`controller.law: scheduled` over its declared "
+             "range, docs/scheduled-law.md) at the same point; its summary line applies the "
+             "Fig. 13 rule to it (against the same large b_f).", ""]
     lines += summary(results, k_grid) + [""]
     for fam, (name, small, large) in FAMILIES.items():
+        lo, hi = load(ROOT / f"config/{SCHEDULED[fam]}.yaml").trial.stiffness_range
         lines += [f"## {fam} gains (`config/{name}.yaml`: small b_f = {small:g}, "
-                  f"large b_f = {large:g})", "",
+                  f"large b_f = {large:g}; scheduled: `config/{SCHEDULED[fam]}.yaml`, declared "
+                  f"range {lo:g}..{hi:g} N/m)", "",
                   "| k_e [N/m] | delay | " + " | ".join(CONTROLLERS)
                   + " | Fig. 13 explicit | Fig. 13 semi-implicit | Fig. 10 explicit "
                   "| Fig. 10 semi-implicit |",
@@ -191,8 +204,8 @@ def markdown(results: dict, k_grid) -> str:
         for k in k_grid:
             for d in DELAYS:
                 row = [results[fam, k, d, c] for c in CONTROLLERS]
-                verdicts = [_yes(holds(sa, row[1])) for sa in row[2:]]
-                verdicts += [_yes(halves(sa, row[0])) for sa in row[2:]]
+                verdicts = [_yes(holds(sa, row[1])) for sa in row[2:4]]
+                verdicts += [_yes(halves(sa, row[0])) for sa in row[2:4]]
                 lines.append(f"| {k:.3g} | +{d} | " + " | ".join(cell(r) for r in row)
                              + " | " + " | ".join(verdicts) + " |")
         lines.append("")
@@ -225,7 +238,7 @@ def figure(results: dict, k_grid, path: Path) -> None:
                     r = results[fam, k, d, ctl]
                     txt = "x" if math.isnan(grid[a, b]) else f"{r['overshoot']:.2g}"
                     mark = ""
-                    if ctl.startswith("semi-active"):
+                    if ctl in SEMI_ACTIVE or ctl == "scheduled":
                         h = holds(r, results[fam, k, d, "large b_f"])
                         mark = {True: " +", False: " -", None: ""}[h]
                     ax.text(b, a, txt + mark, ha="center", va="center", fontsize=6,
