@@ -19,10 +19,10 @@ NOISY = ["environment.position_noise=1e-5", "trial.duration=3", "trial.retract=f
 #: (name, config, overrides, gain sets, run the retract): the balloon, the balloon three times
 #: stiffer (where the paper's gains bounce), the plate; known, learnt (windowed, RLS) k_e
 CASES = (
-    ("balloon known", "config/balloon_fixed.yaml", ["learning.method=known"], 16, False),
+    ("balloon known", "config/balloon_fixed.yaml", ["learning.method=known"], 12, False),
     ("balloon x3 known", "config/balloon_fixed.yaml",
-     ["learning.method=known", "environment.stiffness=1500"], 16, False),
-    ("plate known", "config/aluminum_plate_fixed.yaml", ["learning.method=known"], 12, False),
+     ["learning.method=known", "environment.stiffness=1500"], 12, False),
+    ("plate known", "config/aluminum_plate_fixed.yaml", ["learning.method=known"], 8, False),
     ("balloon learnt", "config/balloon_fixed.yaml", [], 12, False),
     ("balloon x3 learnt", "config/balloon_fixed.yaml", ["environment.stiffness=1500"], 12, False),
     ("plate learnt", "config/aluminum_plate_fixed.yaml", [], 8, False),

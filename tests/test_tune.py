@@ -45,7 +45,7 @@ def test_batch_radius_equals_loop_model():
 def balloon_result():
     # the paper's balloon gains (Table 2), not the shipped (tuned) ones
     cfg = load(BALLOON, ["controller.lambda=2e4", "controller.bf=50", "controller.bv_max=.inf"])
-    return cfg, tu.tune(cfg, 10.0, n_sets=300, seed=3, progress=False)
+    return cfg, tu.tune(cfg, 10.0, n_sets=300, seed=3, n_verify=3, progress=False)
 
 
 def test_paper_gains_settle_slowly_on_the_balloon_and_tuner_fixes_it(balloon_result):
@@ -72,7 +72,7 @@ def test_tuned_gains_meet_claimed_constraints_alone(balloon_result):
 
 def test_stiffness_range_every_stiffness_stable_and_within_limits():
     cfg = load(BALLOON)
-    r = tu.tune(cfg, 10.0, (300.0, 900.0), n_sets=200, seed=5, progress=False)
+    r = tu.tune(cfg, 10.0, (300.0, 900.0), n_sets=200, seed=5, n_verify=2, progress=False)
     assert r.best is not None
     assert r.stiffnesses == [300.0, pytest.approx(math.sqrt(300 * 900)), 900.0]
     g = r.best.gains()

@@ -36,6 +36,7 @@ stop, a force ``k_hi p`` at the stiff end. Keeping that within ``(1 + overshoot)
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -112,22 +113,29 @@ class DampingSchedule:
         """The schedule of ``cfg``'s loop (mass, kp2, period, loop delay, integrator) over
         the range ``[k_lo, k_hi]`` [N/m] widened by :data:`RANGE_MARGIN`."""
         c = cfg.controller
-        lo, hi = math.log(k_lo / RANGE_MARGIN), math.log(k_hi * RANGE_MARGIN)
-        step = (hi - lo) / (points - 1)
-        delay, period = design_delay_cycles(cfg), 1.0 / cfg.trial.rate_hz
-        k_ref = float(k_hi)
-        log_b = []
-        for i in range(points):
-            k = math.exp(lo + i * step)
-            kp2 = schedule_kp2.scalar(k, c.kp2, k_ref)
-            log_b.append(math.log(optimal_damping(c.mass, kp2, k, period, delay,
-                                                  c.integrator)))
-        return cls(lo, step, tuple(log_b), float(k_lo), float(k_hi), float(c.kp2), k_ref)
+        return _design(float(c.mass), float(c.kp2), 1.0 / cfg.trial.rate_hz,
+                       design_delay_cycles(cfg), c.integrator, float(k_lo), float(k_hi),
+                       int(points))
 
     @property
     def b_safe(self) -> float:
         """The damping before the estimate is usable: ``b*(k_hi)`` [N s/m]."""
         return schedule_damping.scalar(self.k_hi, self)
+
+
+@functools.lru_cache(maxsize=64)
+def _design(mass: float, kp2: float, period: float, delay: float, integrator: str,
+            k_lo: float, k_hi: float, points: int) -> DampingSchedule:
+    """The table of :meth:`DampingSchedule.from_config` (pure; cached: a trial, a batch and
+    ``check`` ask for the same design)."""
+    lo, hi = math.log(k_lo / RANGE_MARGIN), math.log(k_hi * RANGE_MARGIN)
+    step = (hi - lo) / (points - 1)
+    log_b = []
+    for i in range(points):
+        k = math.exp(lo + i * step)
+        log_b.append(math.log(optimal_damping(mass, schedule_kp2.scalar(k, kp2, k_hi), k,
+                                              period, delay, integrator)))
+    return DampingSchedule(lo, step, tuple(log_b), k_lo, k_hi, kp2, k_hi)
 
 
 @elementwise
