@@ -93,8 +93,9 @@ def test_the_schedule_is_the_loops_smallest_spectral_radius():
 
 def test_the_schedule_moves_without_a_bump():
     """A balloon trial at 1000 N/m: the stiff end's damping until the estimate is usable,
-    then the schedule's; the law's gain and damping change by at most RATE per cycle, and the
-    commanded speed never jumps by more than the speedL acceleration allows in two cycles."""
+    then the schedule's; the loop stiffness (1 + kp2) k and the damping change by at most
+    RATE per cycle, and the commanded speed never jumps by more than the speedL acceleration
+    allows in two cycles."""
     cfg = load("config/balloon.yaml", ["environment.stiffness=1000", "trial.duration=1",
                                        "trial.retract=false"])
     cols = simulate(cfg).columns()
@@ -103,7 +104,7 @@ def test_the_schedule_moves_without_a_bump():
     sch = DampingSchedule.from_config(cfg, *cfg.trial.stiffness_range)
     assert b[0] == pytest.approx(sch.b_safe) and kp2[0] == cfg.controller.kp2
     assert kp2[-1] > 2.0 * cfg.controller.kp2      # the schedule raised the gain
-    for series in (kp2, b):
+    for series in (1.0 + kp2, b):
         ratio = series[1:] / series[:-1]
         assert ratio.max() <= RATE * (1 + 1e-12) and ratio.min() >= 1 / RATE / (1 + 1e-12)
     assert np.abs(np.diff(v)).max() <= 2 * cfg.robot.acceleration / cfg.trial.rate_hz

@@ -35,9 +35,22 @@ def _metrics(cols, fd):
     return trial_metrics({k: v[cols["phase"] != 0] for k, v in cols.items()}, fd)
 
 
-@pytest.mark.parametrize("name", ["balloon", "aluminum_plate"])
-def test_simulate_predicts_the_run_over_the_wire(name, tmp_path):
-    cfg = load(f"config/{name}.yaml", MARGINS + ["trial.duration=2.5", "trial.retract=false"])
+#: the shipped configs at the two ends and the middle of their declared stiffness range
+#: (controller.law scheduled), as the operator would meet them
+RANGE_CASES = [(name, where) for name in ("balloon", "aluminum_plate")
+               for where in ("soft", "middle", "stiff")]
+
+
+def _at(name: str, where: str) -> list[str]:
+    lo, hi = load(f"config/{name}.yaml").trial.stiffness_range
+    k = {"soft": lo, "middle": (lo * hi) ** 0.5, "stiff": hi}[where]
+    return [f"environment.stiffness={k}", "safety.max_penetration=0.06"]
+
+
+@pytest.mark.parametrize("name,where", RANGE_CASES)
+def test_simulate_predicts_the_run_over_the_wire(name, where, tmp_path):
+    cfg = load(f"config/{name}.yaml", MARGINS + _at(name, where)
+               + ["trial.duration=2.5", "trial.retract=false"])
     fd = cfg.controller.force_setpoint
     with MockProcess(cfg, host=free_loopback()) as mock:
         code, summary = run_trial(cfg, mock.host, tmp_path / "wire", **QUIET)

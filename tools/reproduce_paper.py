@@ -35,25 +35,28 @@ CASES = [
     ("Fig. 5", "paper_sim", ["controller.lambda=0", "controller.bf=900"],
      "no bounce, peak ~40 N, converges in ~1.2 s"),
     ("Fig. 8", "paper_sim", [], "peak <= 40 N, fast convergence; k -> 1e4, b -> 20 by 1.03 s"),
-    ("Fig. 10a", "balloon", ["controller.lambda=0", "controller.bf=50"],
+    ("Fig. 10a", "balloon_fixed", ["controller.lambda=0", "controller.bf=50"],
      "not converged within the observation time"),
-    ("Fig. 10b", "balloon", ["controller.lambda=0", "controller.bf=500"], "converges"),
-    ("Fig. 10c", "balloon", ["controller.lambda=2e4", "controller.bf=50",
-                             "controller.bv_max=.inf"], "converges earlier than b_f = 500"),
-    ("shipped", "balloon", [], "(our tuned gains, not the paper's)"),
-    ("Fig. 13a", "aluminum_plate", ["controller.lambda=0", "controller.bf=1800",
-                                    "controller.bv_max=.inf"], "same overshoot as semi-active"),
-    ("Fig. 13b", "aluminum_plate", ["controller.lambda=5e5", "controller.bf=400",
-                                    "controller.bv_max=1500"],
+    ("Fig. 10b", "balloon_fixed", ["controller.lambda=0", "controller.bf=500"], "converges"),
+    ("Fig. 10c", "balloon_fixed", ["controller.lambda=2e4", "controller.bf=50",
+                                   "controller.bv_max=.inf"],
+     "converges earlier than b_f = 500"),
+    ("shipped", "balloon", [], "(our scheduled law over 250..4000 N/m, not the paper's)"),
+    ("Fig. 13a", "aluminum_plate_fixed", ["controller.lambda=0", "controller.bf=1800",
+                                          "controller.bv_max=.inf"],
+     "same overshoot as semi-active"),
+    ("Fig. 13b", "aluminum_plate_fixed", ["controller.lambda=5e5", "controller.bf=400",
+                                          "controller.bv_max=1500"],
      "same overshoot, faster convergence"),
-    ("shipped", "aluminum_plate", [], "(our tuned gains, not the paper's)"),
+    ("shipped", "aluminum_plate", [],
+     "(our scheduled law over 2500..40000 N/m, not the paper's)"),
 ]
 
 
 #: integrator table: experiment -> (config, small b_f, large b_f, the paper's semi-active
 #: lambda, b_f, bv_max)
-EXPERIMENTS = {"balloon": ("balloon", 50.0, 500.0, (2e4, 50.0, ".inf")),
-               "plate": ("aluminum_plate", 400.0, 1800.0, (5e5, 400.0, 1500.0))}
+EXPERIMENTS = {"balloon": ("balloon_fixed", 50.0, 500.0, (2e4, 50.0, ".inf")),
+               "plate": ("aluminum_plate_fixed", 400.0, 1800.0, (5e5, 400.0, 1500.0))}
 INTEGRATORS = ("explicit", "semi-implicit")
 SEEDS = (1, 2, 3, 4)
 
@@ -137,7 +140,7 @@ def bv_runs(over: list[str]) -> tuple[list[float], list[float], int]:
     """Overshoot and settling of the runs of SEEDS that settled, and how many did."""
     os_, ts_ = [], []
     for seed in SEEDS:
-        cfg = load(ROOT / "config/aluminum_plate.yaml", over)
+        cfg = load(ROOT / "config/aluminum_plate_fixed.yaml", over)
         res = simulate(cfg, seed=seed)
         m = trial_metrics(res.columns(), cfg.controller.force_setpoint)
         if res.stop_reason == "completed" and m["settling_time_s"] is not None:
@@ -149,7 +152,7 @@ def bv_runs(over: list[str]) -> tuple[list[float], list[float], int]:
 def bv_sweep(progress=None) -> list[dict]:
     """Plate, the paper's semi-active lambda and b_f, semi-implicit step: each bv_max in
     BV_SWEEP, nominal and with one more period of command transport delay, over SEEDS."""
-    base = load(ROOT / "config/aluminum_plate.yaml")
+    base = load(ROOT / "config/aluminum_plate_fixed.yaml")
     delay = base.robot.transport_delay + 1.0 / base.trial.rate_hz
     lam, bf = BV_SWEEP_GAINS
     out = []
@@ -373,13 +376,30 @@ NOTES = """
   above about 1e3 N/m (balloon gains, up to 1.8e3) or 3.2e3 N/m (plate gains, up to
   5.6e3); beyond, no controller of either family settles at 100 Hz with our ~1.3-period loop
   delay.
-* **Theorem 1 holds in near-continuous time, not at every rate.** With the section 5.1 mass at
-  10 kHz, b_e = 0, kp2 = 10 and b_f = 10 or 20 (eqs. (12), (14), (42) hold) the tool bounces
-  two or three times, the appendix's energies (eqs. 39/40 on x = 0) fall at every switch and
-  the bouncing ends (`tests/test_theorem1.py`). The same conditions say nothing about
-  sampling: at 1.1 and 1.25 kHz the paper_sim gains (known stiffness) with b_f = 2, 20 or 100
-  lose contact 23 to 25 times in the 1 s hold and never settle, while the linear discrete
-  analysis calls them stable; that limit-cycle miss is what a nonlinear check has to catch.
+* **Theorem 1, item 2 fails in force mode.** Integrating the hybrid system (9) in continuous
+  time (`tests/test_theorem1.py`), V_p (eq. 10) is positive definite and non-increasing in
+  free motion, as eq. (13) says, and V_f (eq. 11) is positive definite under eq. (12); but
+  V_f is not non-increasing in contact inside the paper's own region (eqs. 12, 14): its
+  derivative has a ``q v`` term (dominated by ``kp2 k_e^2``) that eq. (14) drops (eq. (14) is
+  what is left for kp2 = 0, k_e = 1, b_e = 0, lambda = 0); V_f rises in 36 of the 45 runs of
+  the test's sweep, the section 5.1 gains of Fig. 5 included. Items 3-4 (eqs. 43-49) start
+  from "V_p and V_f are nonincreasing" and inherit the gap. The conditions also say nothing
+  about sampling: at 1 and 1.1 kHz gains that meet them keep losing contact, which the
+  sampled-loop model (spectral radius 1.015 and 1.012) sees.
+* **Verdict on the paper's claim** (semi-active damping lets the robot hit an unknown surface
+  at full speed without force overshoot or bouncing). On our UR10 model at 100 Hz: the
+  semi-active term does cut the impact overshoot of the *same* small b_f (balloon: 6-8 %
+  against 48-57 %, `tests/test_sim.py`; Fig. 10's weaker claim holds over part of the
+  claim map), but it does not beat a plain larger fixed damping (Fig. 13's claim holds at 2
+  of 23 plate points with the semi-implicit step, none on the balloon), because at the set
+  point its damping vanishes and the delayed loop needs damping there. And no fixed gain set,
+  semi-active or not, covers an unknown surface: tuned at one stiffness it rings or bounces a
+  few times stiffer. What does cover it is learning the stiffness and scheduling the force
+  gain and damping on it (`docs/scheduled-law.md`): one config per environment over a 16x
+  range, within 2.7 % overshoot and 0.30 s, where the best single fixed damping takes 2.8 s at
+  the soft end; on top of the schedule the semi-active term trims the overshoot (2.7 -> 1.7 %,
+  2.0 -> 1.2 %) and settles no faster. The paper's learning is what carries the method; the
+  semi-active damping is a detail.
 * **speedL acceleration.** With 1.5 m/s^2 the robot cannot follow the published gains' contact
   transient and the balloon set point turns into a +/-4 N limit cycle; the configs use 4 m/s^2.
 """

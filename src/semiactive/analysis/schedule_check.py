@@ -3,8 +3,9 @@
 Over the declared ``trial.stiffness_range`` (:data:`POINTS` log-spaced surfaces), the
 sampled admittance loop (:func:`semiactive.core.loop_model.admittance_matrix`, the
 configured loop delay) at the damping and force gain the schedule gives for an estimate of
-the stiffness that is right, ``1 + learning.schedule_rel`` times too low or too high (the
-worst the schedule accepts, at 95 %), and at the safe damping of the first cycles
+the stiffness that is right, ``1 + learning.schedule_rel`` times too low or
+``1 / (1 - learning.schedule_rel)`` times too high (the worst the schedule accepts, at 95 %),
+and at the safe damping of the first cycles
 (:attr:`~semiactive.core.schedule.DampingSchedule.b_safe`); and the approach speed the
 stiff end allows (:func:`semiactive.core.schedule.max_approach_speed`, at the overshoot
 ``trial.max_overshoot_pct`` with the delay margin ``check`` covers).
@@ -67,7 +68,7 @@ def analyse_schedule(cfg) -> ScheduleAnalysis:
     period, delay = 1.0 / tc.rate_hz, loop_delay_cycles(cfg)
     rel = cfg.learning.schedule_rel
     rows = []
-    for k_hat_factor in (1.0, 1.0 / (1.0 + rel), 1.0 + rel):
+    for k_hat_factor in (1.0, 1.0 / (1.0 + rel), 1.0 / max(1.0 - rel, 0.05)):
         rows.append([spectral_radius(admittance_matrix(
             c.mass, schedule_kp2.scalar(k * k_hat_factor, c.kp2, sch.k_ref),
             schedule_damping.scalar(k * k_hat_factor, sch), k, 0.0, period, delay, "command",
@@ -96,7 +97,8 @@ def format_schedule(a: ScheduleAnalysis, cfg) -> str:
              f"{sch.b_safe:.4g}",
              "discrete-time loop over the range (spectral radius, < 1 is stable): worst "
              f"{a.radius[0].max():.4f} with k_hat right, {a.radius[1].max():.4f} "
-             f"{1 + cfg.learning.schedule_rel:g}x low, {a.radius[2].max():.4f} high, "
+             f"{1 + cfg.learning.schedule_rel:g}x low, {a.radius[2].max():.4f} "
+             f"{1 / max(1 - cfg.learning.schedule_rel, 0.05):.3g}x high, "
              f"{a.radius[3].max():.4f} at the safe damping",
              f"approach speed the stiff end allows within {tc.max_overshoot_pct:g} % of F_d: "
              f"{a.v_max:.3g} m/s ({a.v_max_margin:.3g} m/s with the delay margin); "

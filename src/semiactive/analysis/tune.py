@@ -302,6 +302,10 @@ def tune(cfg: Config, max_overshoot_pct: float, stiffness_range: tuple[float, fl
         raise ValueError("max_overshoot must be >= 0 %")
     if cfg.simulation.plant != "speedl":
         raise ValueError("tune: only simulation.plant 'speedl' is supported")
+    if cfg.controller.law != "paper":
+        raise ValueError("controller.law: tune searches the paper law's lambda, b_f, bv_max; "
+                         "the scheduled law designs its gains from the declared range "
+                         "(semiactive check reports them)")
     notes: list[str] = []
     if from_dir is not None:
         k, b = stiffness_from_dir(from_dir)

@@ -32,6 +32,10 @@ def max_delay_periods(plant: str) -> float:
 
 
 
+#: the widest declared stiffness range (hi / lo) the scheduled law accepts
+MAX_RANGE_RATIO = 32.0
+
+
 def loop_delay(cfg: Any) -> float:
     """Mean delay around the force loop [s]: sensor latency + the low-pass time constant of
     ``sensor.lowpass_hz`` (the one filter setting) + half a sensor period (mean age of the
@@ -111,6 +115,14 @@ def check(cfg: Any, cell: CellLimits) -> None:
     if cfg.controller.law == "scheduled" and rng is None:
         raise ValueError("controller.law: scheduled needs trial.stiffness_range, the "
                          "stiffness [N/m] the surface may have")
+    if rng is not None and rng[1] > MAX_RANGE_RATIO * rng[0]:
+        raise ValueError(f"trial.stiffness_range: at most {MAX_RANGE_RATIO:g}x "
+                         f"(hi / lo = {rng[1] / rng[0]:.3g}): the scheduled force gain grows "
+                         "with it, and with it the harm of a low estimate")
+    if cfg.controller.law == "scheduled" and cfg.learning.method in ("fixed", "none"):
+        raise ValueError(f"controller.law: scheduled sets its gains from the learnt "
+                         f"stiffness; learning.method {cfg.learning.method} learns none (use "
+                         "lbfgs or rls)")
     if cfg.controller.law == "scheduled" and cfg.controller.integrator != "semi-implicit":
         raise ValueError("controller.law: scheduled needs controller.integrator: "
                          "semi-implicit (its dampings exceed what the explicit step keeps "

@@ -357,8 +357,9 @@ def cycle(st: CycleState, p: CycleParams, hooks: CycleHooks, xp: Elementwise, t,
             use = learn & (k_rel <= p.schedule_rel)
             k_use = xp.clip(k_hat, sch.k_lo / RANGE_MARGIN, sch.k_hi * RANGE_MARGIN)
             st.b_target = w(use, schedule_damping(k_use, sch, xp), st.b_target)
-            st.kp2_target = w(use, schedule_kp2(k_use, sch.kp2, sch.k_ref, xp),
-                              st.kp2_target)
+            # the gain is raised no further than the declared soft end asks for
+            st.kp2_target = w(use, schedule_kp2(xp.maximum(k_use, sch.k_lo), sch.kp2,
+                                                sch.k_ref, xp), st.kp2_target)
     xdot = st.v_cmd if p.command_velocity else sdot
     # the retract law, or the control law and the admittance step
     retracting = live & (st.phase == PHASE_RETRACT)
@@ -385,8 +386,9 @@ def cycle(st: CycleState, p: CycleParams, hooks: CycleHooks, xp: Elementwise, t,
         if p.schedule is not None:   # towards the target, by at most a factor RATE a cycle
             st.b_law = w(in_law, xp.clip(st.b_target, st.b_law / RATE, st.b_law * RATE),
                          st.b_law)
-            st.kp2_law = w(in_law, xp.clip(st.kp2_target, st.kp2_law / RATE,
-                                           st.kp2_law * RATE), st.kp2_law)
+            # the loop stiffness (1 + kp2) k moves by at most RATE a cycle (kp2 may be 0)
+            st.kp2_law = w(in_law, xp.clip(1.0 + st.kp2_target, (1.0 + st.kp2_law) / RATE,
+                                           (1.0 + st.kp2_law) * RATE) - 1.0, st.kp2_law)
         bv = semi_active_damping(x, st.x_fd, g.lam, g.bv_max, in_law, xp)
         f_c = contact_force_command(g.force_setpoint, st.kp2_law, st.b_law, bv, force, xdot)
     else:

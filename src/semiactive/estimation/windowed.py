@@ -81,10 +81,10 @@ def windowed_fit(s, k, b, c, offset: bool, gate_x: float, gate_xdot: float, info
     n = s.n
     a00, a01, a02, a11, a12 = s.xx, s.xv, s.x, s.vv, s.v
     r0, r1, r2 = s.xf, s.vf, s.f
-    fk = (a00 > MIN_INFO) & informed_k
-    if offset:
+    fk = a00 > MIN_INFO
+    if offset:   # steady contact cannot separate k from c
         mean = s.x / n
-        fk = fk & (n >= 2) & (a00 / n - mean * mean >= gate_x * gate_x)
+        fk = fk & informed_k & (n >= 2) & (a00 / n - mean * mean >= gate_x * gate_x)
     fb = (a11 > MIN_INFO) & (a11 >= n * gate_xdot * gate_xdot) & informed_b
     fc = offset
     # frozen rows: identities, their contributions on the right-hand side
@@ -97,6 +97,11 @@ def windowed_fit(s, k, b, c, offset: bool, gate_x: float, gate_xdot: float, info
     c01 = w(fk & fb, a01 * d0 * d1, 0.0)
     c02 = w(fk & fc, a02 * d0 * d2, 0.0)
     c12 = w(fb & fc, a12 * d1 * d2, 0.0)
+    # solve for the correction from the previous estimate (frozen rows: none), so that a
+    # ridge pulls toward the previous estimate, not toward zero
+    q0 = q0 - w(fk, a00 * k + w(fb, a01 * b, 0.0) + w(fc, a02 * c, 0.0), k)
+    q1 = q1 - w(fb, a11 * b + w(fk, a01 * k, 0.0) + w(fc, a12 * c, 0.0), b)
+    q2 = q2 - w(fc, n * c + w(fk, a02 * k, 0.0) + w(fb, a12 * b, 0.0), c)
     y0, y1, y2 = q0 * d0, q1 * d1, q2 * d2
     # the ridge only where the scaled system is (numerically) singular
     det1 = 1.0 - c01 * c01 - c02 * c02 - c12 * c12 + 2.0 * c01 * c02 * c12
@@ -109,9 +114,9 @@ def windowed_fit(s, k, b, c, offset: bool, gate_x: float, gate_xdot: float, info
     m12 = c01 * c02 - c12 * e
     m22 = e * e - c01 * c01
     det = e * m00 + c01 * m01 + c02 * m02
-    kn = d0 * (m00 * y0 + m01 * y1 + m02 * y2) / det
-    bn = d1 * (m01 * y0 + m11 * y1 + m12 * y2) / det
-    cn = d2 * (m02 * y0 + m12 * y1 + m22 * y2) / det
+    kn = k + d0 * (m00 * y0 + m01 * y1 + m02 * y2) / det
+    bn = b + d1 * (m01 * y0 + m11 * y1 + m12 * y2) / det
+    cn = c + d2 * (m02 * y0 + m12 * y1 + m22 * y2) / det
     ok = xp.isfinite(kn) & xp.isfinite(bn) & xp.isfinite(cn)
     k, b, c = w(ok, kn, k), w(ok, bn, b), w(ok, cn, c)
     var_k = d0 * d0 * m00 / det

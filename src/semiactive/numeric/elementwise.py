@@ -7,12 +7,13 @@ A function written this way and marked :func:`elementwise` also gets a ``.scalar
 the same source with those operations inlined for floats, which the one-trial path calls
 (a function call per ``where`` cost more than the law itself).
 
-Only what the per-cycle functions need: ``where`` (both branches are evaluated: pure
-expressions only), ``minimum``, ``maximum``, ``not_``, ``any``, ``isnan``, ``isfinite``,
-``clip``, ``copysign``, ``sqrt``, ``log``, ``exp``, ``floor``, ``index`` (to
-integers), ``take`` (a table's entries). Arithmetic and comparisons are the operators themselves,
-and ``abs`` is the builtin, which both kinds of number take; ``&`` and ``|`` on Python bools
-are bools, but ``~True`` is ``-2``: negate with ``not_``.
+Only what the per-cycle functions need: ``where`` (for arrays both branches are evaluated,
+the scalar variant evaluates one: pure expressions only, valid for every element),
+``minimum``, ``maximum``, ``not_``, ``any``, ``isnan``, ``isfinite``, ``clip``, ``copysign``,
+``sqrt``, ``log``, ``exp``, ``floor``, ``index`` (to integers), ``take`` (a table's entries).
+Arithmetic and comparisons are the operators themselves, and ``abs`` is the builtin, which
+both kinds of number take; ``&`` and ``|`` on Python bools are bools, but ``~True`` is
+``-2``: negate with ``not_``.
 """
 
 from __future__ import annotations

@@ -27,6 +27,7 @@ from pathlib import Path
 
 from semiactive.config import Config, format_limits, limits_in_force
 from semiactive.core.control import imposed_limits
+from semiactive.core.schedule import DampingSchedule, max_approach_speed
 from semiactive.estimation.build import build_estimator, build_schedule_estimator
 from semiactive.models.sensor import filter_code_for, measurement_delay
 from semiactive.trial.console import LiveStatus, native_output_to
@@ -174,6 +175,7 @@ def plan_text(cfg: Config, host: str, out: Path, controller_version: str | None 
         f"  axis {axis} (base frame); approach {tc.approach_speed:g} m/s, "
         f"at most {tc.max_approach_time:g} s without contact",
         f"  contact: F_d {cfg.controller.force_setpoint:g} N held {tc.duration:g} s, then {after}",
+        *law_lines(cfg),
         "  limits in force (value, where it came from; its bound and where that came from):",
         format_limits(limits_in_force(cfg)),
         *imposed_lines(cfg),
@@ -183,6 +185,22 @@ def plan_text(cfg: Config, host: str, out: Path, controller_version: str | None 
         *(f"  {w}" for w in setpoint_warnings(cfg)),
         *(f"  {n}" for n in notes),
     ])
+
+
+def law_lines(cfg: Config) -> list[str]:
+    """The plan's lines on the contact law: for the scheduled law the declared stiffness
+    range and the approach speed its stiff end allows (the configured one is within it, or
+    the config was refused)."""
+    if cfg.controller.law != "scheduled":
+        return [f"  law: paper (b_f {cfg.controller.bf:g} N s/m + semi-active lambda "
+                f"{cfg.controller.lam:g})"]
+    lo, hi = cfg.trial.stiffness_range
+    sch = DampingSchedule.from_config(cfg, lo, hi)
+    margin = cfg.safety.check_delay_ticks * cfg.robot_period()
+    v_max = max_approach_speed(cfg, sch, cfg.trial.max_overshoot_pct, margin)
+    return [f"  law: scheduled on the stiffness learnt in contact, declared {lo:g} to {hi:g} N/m"
+            f"; the stiff end allows an approach of {v_max:.3g} m/s within "
+            f"{cfg.trial.max_overshoot_pct:g} % of F_d"]
 
 
 def _ask(question: str) -> bool:
