@@ -248,7 +248,7 @@ def test_tune_from_a_damaged_summary_is_one_line_exit_2(tmp_path, capsys, text, 
     d.mkdir()
     (d / "summary.json").write_text(text)
     out = tmp_path / "tune"
-    assert main(["tune", "config/balloon.yaml", "--from", str(d), "--sets", "1",
+    assert main(["tune", "config/balloon_fixed.yaml", "--from", str(d), "--sets", "1",
                  "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and problem in err and str(d) in err, err

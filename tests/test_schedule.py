@@ -140,3 +140,19 @@ def test_a_scheduled_law_needs_a_declared_range():
     with pytest.raises(ConfigError, match="trial.stiffness_range"):
         load("config/balloon.yaml", ["trial.stiffness_range=[4000, 250]"])
     assert math.isfinite(load("config/balloon.yaml").trial.stiffness_range[1])
+
+
+def test_tune_searches_the_schedules_constants_over_the_range():
+    """For the scheduled law `tune` searches the virtual mass, the force gain and the
+    estimate's usability over the declared range: the shipped plate's own constants are
+    feasible; a target no candidate can meet names its binding constraint."""
+    from semiactive.analysis.tune_schedule import tune_schedule
+
+    cfg = load("config/aluminum_plate.yaml")
+    c = cfg.controller
+    r = tune_schedule(cfg, 5.0, masses=(c.mass,), kp2s=(c.kp2,),
+                      rels=(cfg.learning.schedule_rel,), seeds=(1,))
+    assert r.best is not None and r.best.settling_s <= MAX_SETTLING_S
+    assert r.best.overshoot_pct <= 5.0 and r.best.losses == 0
+    none = tune_schedule(cfg, 0.1, masses=(c.mass,), kp2s=(c.kp2,), rels=(0.45,), seeds=(1,))
+    assert none.best is None and none.binding.startswith("overshoot (1 of 1")
