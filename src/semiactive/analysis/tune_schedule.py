@@ -11,9 +11,9 @@ surfaces of ``trial.stiffness_range`` x the seeds, and at half as many (both end
 with the delay margin ``check`` covers (``safety.check_delay_ticks`` robot ticks); it is
 feasible when every trial completes, none loses contact, the overshoot stays within the
 target (and within :data:`DELAYED_FACTOR` times it with the extra delay), and the approach
-speed is within what its stiff end allows. The best feasible candidate settles soonest in its worst case. When none
-is feasible, :func:`binding` names the constraint that excludes the most candidates on its
-own, with the best value any candidate reached against its limit.
+speed is within what its stiff end allows. The best feasible candidate settles soonest in its
+worst case. When none is feasible, :func:`binding` names the constraint that excludes the
+most candidates on its own, with the best value any candidate reached against its limit.
 """
 
 from __future__ import annotations
