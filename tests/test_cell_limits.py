@@ -136,6 +136,8 @@ MAX_KEYS = [c for c in CEILINGS if c.kind == "max"]
 def test_a_value_is_accepted_exactly_when_within_its_ceiling(c, factor):
     """Around each bound: factor x bound is accepted iff it is on the allowed side."""
     value = c.value * factor
+    if c.unit in ("periods", "samples", "cycles"):   # integer keys
+        value = max(1, round(value))
     # keep the consistency rules out of the way: small set point, approach and retract
     base = ["controller.force_setpoint=5", "trial.approach_speed=0.01",
             "trial.retract_speed=0.01", "trial.contact_threshold=1", "trial.rate_hz=100",
@@ -275,3 +277,27 @@ def test_random_cell_files_give_limits_within_the_ceilings_or_one_line(tmp_path_
         bound, source = cell.bound(c)
         assert math.isfinite(bound) and bound > 0
         assert bound <= c.value if c.kind == "max" else bound >= c.value
+
+
+def test_every_protective_safety_key_has_a_ceiling_or_a_reason():
+    """A safety setting that could weaken a protection is bounded in code (and a cell file
+    may tighten it); the few without a ceiling say why. A new key fails here until it has
+    one or the other."""
+    from semiactive.config import SECTIONS
+    from semiactive.config.limits import CEILING_BY_KEY, NO_CEILING
+
+    keys = {f"safety.{k}" for k in SECTIONS["safety"].model_fields}
+    missing = sorted(k for k in keys if k not in CEILING_BY_KEY and k not in NO_CEILING)
+    assert not missing, f"safety keys with neither a ceiling nor a reason: {missing}"
+    assert not set(NO_CEILING) - keys   # no stale exemptions
+
+
+@pytest.mark.parametrize("key,value", [("safety.stale_periods", 1000),
+                                       ("safety.invalid_samples", 1000),
+                                       ("safety.overrun_cycles", 1000),
+                                       ("safety.speed_clamp_cycles", 100000),
+                                       ("safety.tcp_force_tolerance", 500.0)])
+def test_a_protective_knob_beyond_its_ceiling_is_refused_in_one_line(key, value):
+    """The values of the attack on main (issue 'Safety with no way around it') are refused."""
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.") + r".*above the limit"):
+        load(BALLOON, [f"{key}={value}"])

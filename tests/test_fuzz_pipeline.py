@@ -41,7 +41,7 @@ CONFIGS = {
     "unbounded": config.load(ROOT / "config" / "balloon.yaml",
                              ["safety.max_force=200", "safety.max_travel=0.5",
                               "safety.max_penetration=0.1", "trial.duration=0.3",
-                              "safety.speed_clamp_cycles=100000"]),
+                              "safety.speed_clamp_cycles=100"]),
 }
 UNBOUNDED = {"max_force": math.inf, "max_travel": 1e300, "max_penetration": 1e300,
              "speed_clamp_cycles": 1000000}

@@ -2,6 +2,8 @@
 
 import math
 
+import pytest
+
 from semiactive.config import load
 from semiactive.core import supervisor as safety
 from semiactive.core.supervisor import Limits, Measurement, Supervisor
@@ -98,3 +100,17 @@ def test_profile_must_match_the_controller():
     check_profile(cfg, None)
     with pytest.raises(ValueError, match="robot.profile"):
         check_profile(cfg, "URSoftware 5.15.0.12345")
+
+
+def test_one_clamp_on_the_total_commanded_speed():
+    """The axis speed and a slide's tangential speed are each within the limit, their sum is
+    not: one factor scales both, the direction is kept (issue 'Safety with no way around
+    it': 0.280 m/s was commanded once with slide.speed=0.25)."""
+    sup = Supervisor(Limits.from_config(load("config/plate_slide.yaml")))
+    lim = sup.limits.max_speed
+    n = (0.0, 0.0, -1.0)
+    v, w, clamped = sup.clamp_total(0.9 * lim, n, (0.9 * lim, 0.0, 0.0))
+    total = math.sqrt(w[0] ** 2 + w[1] ** 2 + (v * n[2] + w[2]) ** 2)
+    assert clamped and total == pytest.approx(lim)
+    assert w[0] / abs(v) == pytest.approx(1.0)          # the direction kept
+    assert sup.clamp_total(0.5 * lim, n, (0.5 * lim, 0.0, 0.0))[2] is False

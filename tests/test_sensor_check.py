@@ -163,3 +163,29 @@ def test_honest_noisy_trials_pass_the_check(k, monkeypatch):
 def test_a_rezero_mid_hold_is_named_within_60_ms(k, monkeypatch):
     i, at, rate = checked_trial(k, monkeypatch, rezero_at=4.0)
     assert i is not None and i >= at and (i - at + 1) / rate <= REACTION_S
+
+
+def test_the_robots_own_force_is_checked_every_cycle_even_without_new_samples():
+    """A sensor that stalls or repeats a stale sample while the robot pushes: the robot's
+    actual_TCP_force disagrees and the trial stops on the cycles, not on samples that never
+    come (the check once ran only when a new sample arrived)."""
+    from semiactive.config import load
+    from semiactive.core.pipeline import ContactPipeline
+    from semiactive.core.supervisor import Measurement
+    from semiactive.estimation.build import build_estimator
+
+    cfg = load("config/aluminum_plate.yaml", ["safety.stale_periods=20"])
+    pipe = ContactPipeline(cfg, build_estimator(cfg), 0.0)
+    t, reason, stop_at = 0.0, None, None
+    for i in range(40):
+        t += 0.01
+        fresh = i == 0
+        robot = 0.0 if i < 10 else 40.0     # the robot feels 40 N from cycle 10 on
+        m = Measurement(t, 0.001 * i, 0.0, 0.5, 0.005, True, True, False, t,
+                        0.005 if fresh else 0.005, robot_force=robot, new_sample=fresh)
+        res = pipe.step(m)
+        if res.stop_reason is not None:
+            reason, stop_at = res.stop_reason, i
+            break
+    assert reason == "sensor_invalid" and 10 <= stop_at <= 13, (reason, stop_at)
+    assert "actual_TCP_force" in pipe.error

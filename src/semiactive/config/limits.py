@@ -68,8 +68,39 @@ CEILINGS: tuple[Ceiling, ...] = (
     Ceiling("robot.stop_deceleration", "min_stop_deceleration", "min", 1.0, "m/s^2",
             "speedStop deceleration", "stops from the 0.25 m/s ceiling within 0.25 s and "
             "31 mm"),
+    Ceiling("safety.stale_periods", "max_stale_periods", "max", 20.0, "periods",
+            "sensor silence before sensor_stale", "200 ms at 100 Hz: an approach at the 0.25 "
+            "m/s ceiling goes 50 mm blind before it stops"),
+    Ceiling("safety.invalid_samples", "max_invalid_samples", "max", 10.0, "samples",
+            "bad sensor samples in a row before sensor_invalid", "100 ms at 100 Hz, during "
+            "which the held force drives the law"),
+    Ceiling("safety.overrun_cycles", "max_overrun_cycles", "max", 25.0, "cycles",
+            "late cycles in a row before overrun", "250 ms at 100 Hz of a loop that is not "
+            "keeping its period"),
+    Ceiling("safety.speed_clamp_cycles", "max_speed_clamp_cycles", "max", 100.0, "cycles",
+            "clamped commands in a row before speed_limit", "1 s at 100 Hz of a law that "
+            "asks for more than the speed limit"),
+    Ceiling("safety.tcp_force_tolerance", "max_tcp_force_tolerance", "max", 30.0, "N",
+            "sensor against the robot's own force estimate", "a CB3's current-based estimate "
+            "is good to about 10 N; a wider tolerance lets a sensor that reads low push on"),
 )
+#: safety keys without a code ceiling, and why (tests/test_cell_limits.py holds every other
+#: safety-relevant key to one)
+NO_CEILING = {
+    "safety.allow_unstable_gains": "an explicit operator override, named in the plan and "
+                                   "trial.json; nothing weakens silently",
+    "safety.sensor_step_ratio": "bounded by the schema (at most 10 x F_d); it only adds a "
+                                "check on top of the force limit",
+    "safety.check_stiffness_margin": "an analysis option of `check`: it widens what is "
+                                     "checked, never what is allowed",
+    "safety.check_delay_ticks": "an analysis option of `check` and the schedule's design "
+                                "margin: larger is more conservative",
+}
 CEILING_BY_KEY = {c.key: c for c in CEILINGS}
+#: ``safety.tcp_force_tolerance: null``: the tolerance by ``robot.profile`` [N] (a CB3
+#: estimates the TCP force from joint currents, about +/-10 N; an e-Series from a flange
+#: sensor)
+PROFILE_TCP_TOLERANCE = {"cb3": 20.0, "e-series": 5.0}
 
 
 def _cell_field(cell_key: str, hi: float | None = None) -> Any:
@@ -94,6 +125,11 @@ class CellLimits(BaseModel):
     max_penetration: float | None = _cell_field("max_penetration")
     min_watchdog_hz: float | None = _cell_field("min_watchdog_hz", hi=1000.0)
     min_stop_deceleration: float | None = _cell_field("min_stop_deceleration", hi=10.0)
+    max_stale_periods: float | None = _cell_field("max_stale_periods")
+    max_invalid_samples: float | None = _cell_field("max_invalid_samples")
+    max_overrun_cycles: float | None = _cell_field("max_overrun_cycles")
+    max_speed_clamp_cycles: float | None = _cell_field("max_speed_clamp_cycles")
+    max_tcp_force_tolerance: float | None = _cell_field("max_tcp_force_tolerance")
     _source: str | None = PrivateAttr(None)
 
     @property
@@ -152,7 +188,8 @@ def limits_in_force(cfg: Any) -> list[LimitInForce]:
     out = []
     for c in CEILINGS:
         section, key = c.key.split(".")
-        value = float(getattr(getattr(cfg, section), key))
+        raw = getattr(getattr(cfg, section), key)
+        value = float(PROFILE_TCP_TOLERANCE[cfg.robot.profile] if raw is None else raw)
         if cfg.simulation.plant == "paper":
             bound, bound_source = None, "none: simulation.plant paper (simulation only)"
         else:

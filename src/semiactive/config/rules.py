@@ -68,6 +68,12 @@ def tighten_defaults(data: dict, ctx: dict, sections: dict) -> dict:
             continue
         bound, source = cell.bound(c)
         default = sections[section].model_fields[key].default
+        if default is None:   # a profile default (tcp_force_tolerance): the cell's, if it binds
+            if source.startswith("code"):
+                continue
+            out[section] = {**sec, key: bound}
+            ctx.setdefault("origin", {})[c.key] = source
+            continue
         tight = min(default, bound) if c.kind == "max" else max(default, bound)
         if tight != default:
             out[section] = {**sec, key: tight}
@@ -82,6 +88,8 @@ def check_limits(cfg: Any, cell: CellLimits) -> None:
     for c in CEILINGS:
         section, key = c.key.split(".")
         v = getattr(getattr(cfg, section), key)
+        if v is None:   # a profile default, within every ceiling (see the key's help)
+            continue
         bound, source = cell.bound(c)
         if c.kind == "max" and v > bound:
             raise ValueError(f"{c.key}: {v:g} {c.unit} is above the limit {bound:g} {c.unit} "

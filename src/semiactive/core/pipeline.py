@@ -226,8 +226,10 @@ class ContactPipeline:
         cycle.scalar(st, self.params, self, SCALAR, m.t, m.s, m.sdot, m.force, force_ok, m.force_t,
               s_f, sdot_f, GO if pre is None else CODE[pre])
         reason = REASON[st.out_stop]
-        if reason is None and m.new_sample and st.phase != PHASE_DONE:
-            why = self._sensor_doubt(m, force_ok)
+        if reason is None and st.phase != PHASE_DONE:
+            why = self._sensor_doubt(m, force_ok) if m.new_sample else None
+            if why is None and self.check.check_robot(st.last_force, m.robot_force):
+                why = self.check.detail   # every cycle: the robot's force against the sensor's
             if why is not None:
                 self.error = f"sensor checked, not trusted: {why}"
                 self.stop(safety.SENSOR_INVALID)
@@ -252,8 +254,7 @@ class ContactPipeline:
         # tool moved): no model residual from then on
         self._slid = self._slid or self.state.phase == PHASE_SLIDE
         model = None if self._slid else Prediction.from_estimate(self.est)
-        if self.check.update(m.force, x_f, xdot_f, self.state.out_contact, model,
-                             m.robot_force) is not None:
+        if self.check.update(m.force, x_f, xdot_f, self.state.out_contact, model) is not None:
             return self.check.detail
         return None
 
@@ -305,6 +306,9 @@ class ContactPipeline:
             why = safety.WORKSPACE
         if why is not None:
             return CODE[why]
+        # the parts were clamped each on its own; their sum is clamped once more
+        v, w, _ = self.supervisor.clamp_total(st.out_v, self.normal, w)
+        st.out_v = st.v_cmd = v
         self._tangential = w
         return GO
 

@@ -25,6 +25,8 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
+from semiactive.config.limits import PROFILE_TCP_TOLERANCE
+
 SENSOR_INVALID = "sensor_invalid"
 #: a fault must be named within this much time worth of samples [s]
 REACTION_S = 0.06
@@ -145,8 +147,18 @@ class SensorCheck:
         else:
             self._rest.clear()
             self._runs["step"] = 0
+        return self.check_robot(force, tcp_force)
+
+    def check_robot(self, force: float, tcp_force: float | None) -> str | None:
+        """The robot disagreement on its own: the sensor's force [N] (the newest valid one,
+        contact axis) against the robot's ``actual_TCP_force`` on the axis [N] (None: not
+        checked). The trial runs it every cycle, whether or not a new sample came: a sensor
+        that stalls or freezes while the robot pushes is caught by the robot's reading."""
+        if self.reason is not None:
+            return self.reason
         tol = self.limits.tcp_tolerance
-        if tol is not None and tcp_force is not None and math.isfinite(tcp_force):
+        if tol is not None and tcp_force is not None and math.isfinite(tcp_force) \
+                and math.isfinite(force):
             robot = tcp_force - self.tcp_offset
             if self._count("robot", abs(force - robot) > tol,
                            f"sensor {force:.3g} N, robot's actual_TCP_force {robot:.3g} N"):
@@ -160,6 +172,6 @@ def limits_from_config(cfg) -> CheckLimits:
     e-Series) and :func:`confirm_samples` of ``sensor.rate_hz``."""
     tol = cfg.safety.tcp_force_tolerance
     if tol is None:
-        tol = 20.0 if cfg.robot.profile == "cb3" else 5.0
+        tol = PROFILE_TCP_TOLERANCE[cfg.robot.profile]
     return CheckLimits(step_ratio=cfg.safety.sensor_step_ratio, tcp_tolerance=tol,
                        confirm=confirm_samples(cfg.sensor.rate_hz))

@@ -230,6 +230,21 @@ class Supervisor:
             self._tangential_run = 0
         return (x, y, z), None
 
+    def clamp_total(self, v_axis: float, direction, w) -> tuple[float, tuple, bool]:
+        """One clamp on the whole linear TCP speed a cycle commands, whatever adds its
+        parts: the axis speed ``v_axis`` [m/s] along the unit ``direction`` (3,) plus the
+        tangential ``w`` (3,) [m/s], base frame. Above ``max_speed`` in norm both are scaled
+        by one factor (the direction kept); returns ``(v_axis, w, clamped)``."""
+        x = v_axis * direction[0] + w[0]
+        y = v_axis * direction[1] + w[1]
+        z = v_axis * direction[2] + w[2]
+        norm = math.sqrt(x * x + y * y + z * z)
+        lim = self.limits.max_speed
+        if not norm > lim:
+            return v_axis, tuple(w), False
+        f = lim / norm
+        return v_axis * f, (w[0] * f, w[1] * f, w[2] * f), True
+
     def cycle_timing(self, late: bool) -> str | None:
         """Report whether this cycle overran its period; several in a row stop the trial."""
         self._overrun_run = self._overrun_run + 1 if late else 0
