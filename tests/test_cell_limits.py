@@ -301,3 +301,30 @@ def test_a_protective_knob_beyond_its_ceiling_is_refused_in_one_line(key, value)
     """The values of the attack on main (issue 'Safety with no way around it') are refused."""
     with pytest.raises(ConfigError, match=key.replace(".", r"\.") + r".*above the limit"):
         load(BALLOON, [f"{key}={value}"])
+
+
+def test_the_owners_installed_file_binds_whatever_is_named(tmp_path, monkeypatch):
+    """The owner's installed file applies whatever --limits or $SEMIACTIVE_LIMITS name: a
+    looser file cannot replace it, an empty variable cannot remove it, a stricter one
+    tightens it, and each bound names the file it came from."""
+    owner = _cell(tmp_path, "max_speed: 0.2\nmax_force: 35\n")
+    monkeypatch.setattr(limits_mod, "DEFAULT_LIMITS_PATH", owner)
+    loose = tmp_path / "loose.yaml"
+    loose.write_text("max_speed: 0.25\n")
+    with pytest.raises(ConfigError, match=r"safety\.max_speed \(--set\): 0\.22 m/s is above "
+                                          r"the limit 0\.2 m/s \(cell limits .*limits\.yaml\)"):
+        load(BALLOON, ["safety.max_speed=0.22"], limits=loose)
+    monkeypatch.setenv(limits_mod.LIMITS_ENV, "")
+    assert cell_limits().max_speed == 0.2
+    monkeypatch.setenv(limits_mod.LIMITS_ENV, str(loose))
+    assert cell_limits().max_speed == 0.2
+    strict = tmp_path / "strict.yaml"
+    strict.write_text("max_force: 20\n")
+    both = cell_limits(strict)
+    assert (both.max_speed, both.max_force) == (0.2, 20.0)
+    assert str(owner) in both.source and str(strict) in both.source
+    cfg = load(BALLOON, ["safety.max_speed=0.15", "safety.max_force=18",
+                        "controller.force_setpoint=5"], limits=strict)
+    rows = {r.key: r for r in limits_in_force(cfg)}
+    assert rows["safety.max_force"].bound_source == f"cell limits {strict}"
+    assert rows["safety.max_speed"].bound_source == f"cell limits {owner}"

@@ -327,8 +327,9 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
                         help="override one config value (YAML value); repeatable")
         sp.add_argument("--limits", metavar="FILE",
-                        help="cell-limits file (default $SEMIACTIVE_LIMITS, else "
-                        "/etc/semiactive/limits.yaml if it exists); configs may only tighten")
+                        help="an extra cell-limits file (default $SEMIACTIVE_LIMITS); "
+                        "/etc/semiactive/limits.yaml, if it exists, binds as well, the "
+                        "tighter value per key; configs may only tighten")
 
     def command(name, text, description=None):
         return sub.add_parser(name, help=text,

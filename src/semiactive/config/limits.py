@@ -5,9 +5,10 @@ Three layers, each only tightening the one above it:
 1. **Code ceilings** (:data:`CEILINGS`): absolute bounds written here, which nothing
    overrides. They hold for every config whose plant is the UR10 (``simulation.plant:
    speedl``, the plant of ``run``, ``demo``, ``mock`` and the shipped robot configs).
-2. **The cell-limits file**, the robot owner's (``--limits FILE``, else the file named by
-   ``$SEMIACTIVE_LIMITS``, else ``/etc/semiactive/limits.yaml`` if it exists): YAML with the
-   keys of :class:`CellLimits`, each at most its code ceiling (or, for a floor, at least).
+2. **The cell-limits file**, the robot owner's (``/etc/semiactive/limits.yaml`` if it
+   exists, always; ``--limits FILE``, else the file named by ``$SEMIACTIVE_LIMITS``, may add a
+   file, and each key takes the tighter of the two): YAML with the keys of
+   :class:`CellLimits`, each at most its code ceiling (or, for a floor, at least).
 3. **The trial config and ``--set``**, which may only tighten: a value beyond the cell limit is
    refused with one line naming the key, the value, the limit and where the limit came from.
    A limit the trial config does not mention takes the tighter of its default and the cell
@@ -131,10 +132,11 @@ class CellLimits(BaseModel):
     max_speed_clamp_cycles: float | None = _cell_field("max_speed_clamp_cycles")
     max_tcp_force_tolerance: float | None = _cell_field("max_tcp_force_tolerance")
     _source: str | None = PrivateAttr(None)
+    _sources: dict = PrivateAttr(default_factory=dict)
 
     @property
     def source(self) -> str | None:
-        """The file these limits came from (None: code ceilings only)."""
+        """The file(s) these limits came from (None: code ceilings only)."""
         return self._source
 
     def bound(self, c: Ceiling) -> tuple[float, str]:
@@ -142,10 +144,29 @@ class CellLimits(BaseModel):
         v = getattr(self, c.cell_key)
         if v is None:
             return c.value, "code ceiling" if c.kind == "max" else "code floor"
-        return float(v), f"cell limits {self._source}"
+        return float(v), f"cell limits {self._sources.get(c.cell_key, self._source)}"
 
 
 NO_CELL = CellLimits()
+
+
+def tightest(cells: list[CellLimits]) -> CellLimits:
+    """The cell limits that several files impose together: each key the tightest of theirs
+    (the smallest maximum, the largest floor), with the file it came from."""
+    values, sources = {}, {}
+    for c in CEILINGS:
+        if c.cell_key in values:
+            continue
+        best = None
+        for cell in cells:
+            v = getattr(cell, c.cell_key)
+            if v is not None and (best is None or (v < best if c.kind == "max" else v > best)):
+                best, sources[c.cell_key] = v, cell.source
+        values[c.cell_key] = best
+    out = CellLimits(**values)
+    out._source = " + ".join(str(cell.source) for cell in cells)
+    out._sources = sources
+    return out
 
 
 def with_source(cell: CellLimits, source: str) -> CellLimits:

@@ -75,11 +75,24 @@ def describe(exc: ValidationError, src: str, overridden: set[str] = frozenset(),
 
 
 def cell_limits(path: str | Path | None = None) -> lim.CellLimits:
-    """The cell limits in force: ``path`` (``--limits``), else ``$SEMIACTIVE_LIMITS``, else
-    ``/etc/semiactive/limits.yaml`` if it exists, else the code ceilings alone."""
-    p = lim.cell_limits_path(path)
-    if p is None:
+    """The cell limits in force. The owner's installed file
+    (``/etc/semiactive/limits.yaml``, if it exists) always binds; ``path`` (``--limits``),
+    else ``$SEMIACTIVE_LIMITS`` (when not empty), may add a file, and each key then takes the
+    tighter of the two: neither can replace, loosen or empty the owner's. No file at all:
+    the code ceilings alone."""
+    installed = lim.DEFAULT_LIMITS_PATH if lim.DEFAULT_LIMITS_PATH.exists() else None
+    extra = lim.cell_limits_path(path)
+    if extra is not None and installed is not None and Path(extra) == installed:
+        extra = None
+    files = [p for p in (installed, extra) if p is not None]
+    if not files:
         return lim.NO_CELL
+    cells = [_read_cell(p) for p in files]
+    return cells[0] if len(cells) == 1 else lim.tightest(cells)
+
+
+def _read_cell(p: Path) -> lim.CellLimits:
+    """One cell-limits file, validated (one-line errors naming the file and key)."""
     data = read_yaml(p)
     if not isinstance(data, dict):
         raise ConfigError(f"{p}: expected a mapping of cell limits (max_speed: 0.1, ...)")
