@@ -20,7 +20,7 @@ from semiactive.core.contact import SurfaceDetector, surface_from_history
 from semiactive.core.tare import tare
 from semiactive.models.sensor import SensorErrors, SimForceSensor
 
-BALLOON = "config/balloon.yaml"
+BALLOON = "config/balloon_fixed.yaml"  # the paper law these gains and figures are for
 NOISE = 0.5  # N, one sigma
 
 

@@ -121,7 +121,7 @@ def checked_trial(k, monkeypatch, rezero_at=None):
     from semiactive.config import load
     from semiactive.core.contact import SurfaceDetector
 
-    cfg = load("config/balloon.yaml", [f"environment.stiffness={k}",
+    cfg = load("config/balloon_fixed.yaml", [f"environment.stiffness={k}",
                                        "environment.force_noise=0.5",
                                        "safety.max_penetration=0.15", "safety.max_travel=0.3",
                                        *gains_for(k)])

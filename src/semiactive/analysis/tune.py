@@ -424,37 +424,6 @@ def tune(cfg: Config, max_overshoot_pct: float, stiffness_range: tuple[float, fl
                       time.perf_counter() - t_start, interrupted, notes, b)
 
 
-def _cli_tune_schedule(cfg: Config, config_path: str, max_overshoot: float,
-                       rng_range, from_dir, out_dir, overrides: list[str]) -> int:
-    """``semiactive tune`` for the scheduled law (:mod:`semiactive.analysis.tune_schedule`):
-    ``--stiffness LO:HI`` replaces the declared range; ``--from`` is the paper law's."""
-    from semiactive.analysis.tune_schedule import format_schedule_result, tune_schedule
-    from semiactive.trial.recorder import write_json
-
-    if from_dir is not None:
-        raise ValueError("--from: the scheduled law learns the stiffness in every trial; "
-                         "declare the range instead (trial.stiffness_range or --stiffness)")
-    if rng_range is not None:
-        cfg = updated(cfg, {"trial.stiffness_range": list(rng_range)})
-    result = tune_schedule(cfg, float(max_overshoot))
-    out = Path(out_dir) if out_dir else Path(f"trials/tune-{cfg.name}")
-    out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "tune.json", {
-        "law": "scheduled", "max_overshoot_pct": result.max_overshoot_pct,
-        "stiffness": result.stiffness, "binding_constraint": result.binding,
-        "baseline": vars(result.baseline),
-        "best": None if result.best is None else vars(result.best),
-        "candidates": [vars(c) for c in result.candidates]})
-    print(format_schedule_result(result))
-    print(out / "tune.json")
-    if result.best is None:
-        return 1
-    sets = [f"{k}={v:g}" for k, v in result.best.overrides().items()]
-    (out / "overlay.set").write_text("".join(s + "\n" for s in sets))
-    print(f"   apply: semiactive simulate {config_path} " + " ".join(f"--set {s}" for s in sets))
-    return 0
-
-
 def parse_range(text: str) -> tuple[float, float]:
     """``'LO:HI'`` [N/m] -> (lo, hi); ValueError with one line otherwise."""
     try:
@@ -483,8 +452,10 @@ def cli_tune(config_path: str, max_overshoot: float, stiffness: str | None = Non
     if n_sets < 1:
         raise ValueError(f"--sets {n_sets}: must be >= 1")
     if cfg.controller.law == "scheduled":
-        return _cli_tune_schedule(cfg, config_path, max_overshoot, rng_range, from_dir,
-                                  out_dir, overrides)
+        from semiactive.analysis.tune_schedule import cli_tune_schedule
+
+        return cli_tune_schedule(cfg, config_path, max_overshoot, rng_range, from_dir,
+                                 out_dir)
     result = tune(cfg, float(max_overshoot), rng_range, n_sets=n_sets, seed=seed,
                   from_dir=from_dir)
     out = Path(out_dir) if out_dir else Path(f"trials/tune-{cfg.name}")

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -167,3 +168,34 @@ def format_schedule_result(r: ScheduleTuneResult) -> str:
     else:
         lines.append(f"no candidate is feasible; binding constraint: {r.binding}")
     return "\n".join(lines)
+
+
+def cli_tune_schedule(cfg: Config, config_path: str, max_overshoot: float,
+                      rng_range: tuple[float, float] | None, from_dir: str | None,
+                      out_dir: str | None) -> int:
+    """``semiactive tune`` for the scheduled law (:mod:`semiactive.analysis.tune_schedule`):
+    ``--stiffness LO:HI`` replaces the declared range; ``--from`` is the paper law's."""
+    from semiactive.trial.recorder import write_json
+
+    if from_dir is not None:
+        raise ValueError("--from: the scheduled law learns the stiffness in every trial; "
+                         "declare the range instead (trial.stiffness_range or --stiffness)")
+    if rng_range is not None:
+        cfg = updated(cfg, {"trial.stiffness_range": list(rng_range)})
+    result = tune_schedule(cfg, float(max_overshoot))
+    out = Path(out_dir) if out_dir else Path(f"trials/tune-{cfg.name}")
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "tune.json", {
+        "law": "scheduled", "max_overshoot_pct": result.max_overshoot_pct,
+        "stiffness": result.stiffness, "binding_constraint": result.binding,
+        "baseline": vars(result.baseline),
+        "best": None if result.best is None else vars(result.best),
+        "candidates": [vars(c) for c in result.candidates]})
+    print(format_schedule_result(result))
+    print(out / "tune.json")
+    if result.best is None:
+        return 1
+    sets = [f"{k}={v:g}" for k, v in result.best.overrides().items()]
+    (out / "overlay.set").write_text("".join(s + "\n" for s in sets))
+    print(f"   apply: semiactive simulate {config_path} " + " ".join(f"--set {s}" for s in sets))
+    return 0

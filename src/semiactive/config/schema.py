@@ -28,6 +28,7 @@ from pydantic import (
 from semiactive.config import rules
 from semiactive.config.errors import short
 from semiactive.config.limits import NO_CELL, CellLimits
+from semiactive.config.sensor_fault import parse_sensor_fault
 
 
 # ---------------------------------------------------------------- value types
@@ -97,6 +98,11 @@ def _length(n: int):
             raise ValueError(f"expected {n} numbers, got {len(v)}")
         return v
     return AfterValidator(check)
+
+
+def _sensor_fault(v: str) -> str:
+    parse_sensor_fault(v)  # ValueError: one line naming the bad part
+    return v.strip()
 
 
 def _unit_vector(v: tuple[float, ...]) -> tuple[float, ...]:
@@ -304,6 +310,9 @@ class EnvironmentConfig(_Section):
     force_spike_rate: Num = _f(0.0, "mean rate of force spikes [1/s]", ge=0.0, le=1000.0)
     sample_drop: Num = _f(0.0, "probability that a sensor sample is lost [-]", ge=0.0,
                           le=0.99)
+    sensor_fault: Annotated[Str, AfterValidator(_sensor_fault)] | None = _f(
+        None, "inject a sensor failure: frozen, scale=S or drift=D [N/s], each @T (s of sensor "
+        "time) or @contact (docs/sensor.md); simulate and mock only")
     position_noise: Num = _f(0.0, "TCP position noise std [m] (simulation)", ge=0.0)
     shape: Literal["plane", "sphere", "cylinder"] = _f(
         "plane", "surface geometry: plane (possibly tilted), sphere or cylinder (from outside)")

@@ -37,6 +37,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from semiactive.config.rules import lowpass_delay
 from semiactive.core import supervisor as safety
 from semiactive.core.contact import SurfaceDetector
 from semiactive.core.control import gains_from_config
@@ -115,13 +116,16 @@ class ContactPipeline:
     and surface fit, the estimator, and a slide's normal estimate and tangential motion."""
 
     def __init__(self, cfg, estimator, start_time: float = 0.0, noise_sigma: float = 0.0,
-                 tcp_offset: float = 0.0, schedule_estimator=None) -> None:
+                 tcp_offset: float = 0.0, schedule_estimator=None,
+                 repeat_p: float = 1.0) -> None:
         """``noise_sigma``: the tare's noise on the contact axis [N] (phase 0), which sets
         the contact detector's level and the sensor check's; ``start_time`` [s]: when the
         motion starts; ``tcp_offset`` [N]: the robot's own force estimate at the tare (the
         sensor check compares changes from it); ``schedule_estimator``: the estimator whose
         k sets a scheduled law's damping (:func:`~semiactive.estimation.build.
-        build_schedule_estimator`; None: the main one's)."""
+        build_schedule_estimator`; None: the main one's); ``repeat_p``: the tare's chance of
+        an exact repeat (:func:`~semiactive.core.tare.repeat_probability`; 1: the sensor
+        check has no frozen-value test)."""
         self.cfg = cfg
         self.period = 1.0 / cfg.trial.rate_hz
         # the configured gains; b_v capped where the integrator needs it (control.bv_limit,
@@ -149,7 +153,12 @@ class ContactPipeline:
         self.stop_reason: str | None = None
         self.error: str | None = None  # why the sensor check stopped the trial
         self.check = SensorCheck(cfg.controller.force_setpoint, noise_sigma,
-                                 check_limits(cfg), tcp_offset=tcp_offset)
+                                 check_limits(cfg, repeat_p), tcp_offset=tcp_offset)
+        # the robot's own force, by its state time: compared at the sensor sample's time
+        self.robot_forces = TimeAligner(capacity=64, tolerance=0.5 / cfg.sensor.rate_hz)
+        sc = cfg.sensor
+        self._robot_window = sc.latency + lowpass_delay(sc.lowpass_hz) + 1.0 / sc.rate_hz
+        self._heard_t = -math.inf  # when the newest valid force was measured [s]
         self._slid = False
         axis = np.asarray(cfg.robot.axis, dtype=float)
         self.axis = axis / np.linalg.norm(axis)
@@ -222,23 +231,43 @@ class ContactPipeline:
         # estimate is otherwise too deep by speed x (latency + filter + sample age)
         at = self.aligner.at(m.force_t) if force_ok else None
         s_f, sdot_f = at if at is not None else (m.s, m.sdot)
+        if force_ok:
+            self._heard_t = m.force_t
         self._m = m
         cycle.scalar(st, self.params, self, SCALAR, m.t, m.s, m.sdot, m.force, force_ok, m.force_t,
               s_f, sdot_f, GO if pre is None else CODE[pre])
         reason = REASON[st.out_stop]
         if reason is None and st.phase != PHASE_DONE:
             why = self._sensor_doubt(m, force_ok) if m.new_sample else None
-            if why is None and self.check.check_robot(st.last_force, m.robot_force):
+            if why is None and self.check.check_robot(st.last_force, self._robot_force(m)):
                 why = self.check.detail   # every cycle: the robot's force against the sensor's
             if why is not None:
                 self.error = f"sensor checked, not trusted: {why}"
                 self.stop(safety.SENSOR_INVALID)
                 return self._result(0.0, safety.SENSOR_INVALID, False, math.nan, m.s, 0.0,
                                     0.0)
+        if reason == safety.SENSOR_INVALID and self.error is None:
+            self.error = (f"{self.supervisor.limits.invalid_samples} invalid sensor samples in "
+                          "a row (safety.invalid_samples)" if pre == safety.SENSOR_INVALID
+                          else f"force {m.force:.3g} N before contact: a pull on a tool in "
+                          "free air (the sensor's sign or frame is wrong, or its bias drifts)")
         if reason is not None and self.stop_reason is None:
             self.stop_reason = reason
         return self._result(st.out_v, reason, st.out_contact, st.out_x, st.out_x_d,
                             st.out_f_c, st.out_bv)
+
+    def _robot_force(self, m: Measurement) -> float | None:
+        """The robot's ``actual_TCP_force`` on the axis [N] when the sensor's newest force was
+        measured, so that a fast impact does not read as a disagreement of lag; but never
+        older than the sensor's delay and one period (when a live sensor's next sample was
+        measured): a stalled sensor is held against what the robot measures now. None
+        without a robot force."""
+        f = m.robot_force
+        if f is None:
+            return None
+        self.robot_forces.push(m.t if m.state_t is None else m.state_t, f, 0.0)
+        at = self.robot_forces.at(max(self._heard_t, m.t - self._robot_window))
+        return f if at is None else at[0]
 
     def _sensor_doubt(self, m: Measurement, force_ok: bool) -> str | None:
         """The sensor check of a new sample (:class:`~semiactive.core.sensor_check.SensorCheck`:

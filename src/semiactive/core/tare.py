@@ -161,6 +161,17 @@ def tare_refusal(sigma: float, drift: float, drift_se: float, force_setpoint: fl
     return None
 
 
+def repeat_probability(values: Sequence[float]) -> float:
+    """An upper estimate of the chance that a still sensor delivers the same contact-axis
+    value twice in a row [-]: ``(r + 1) / (m + 2)`` for ``r`` exact repeats among ``m``
+    consecutive pairs of ``values`` (Laplace's rule; never 0, however smooth the tare looked).
+    A quantised or heavily filtered sensor repeats often; a stuck one always
+    (:mod:`semiactive.core.sensor_check` reads this to size its frozen-value check)."""
+    m = max(0, len(values) - 1)
+    r = sum(1 for a, b in zip(values, values[1:]) if a == b)
+    return (r + 1) / (m + 2)
+
+
 def limits_from_config(cfg) -> TareLimits:
     """The refusal thresholds of a :class:`~semiactive.config.Config`: ``sensor.max_noise_ratio``,
     ``sensor.max_drift_ratio``, over a horizon of ``trial.duration`` (the hold, where a drifting
@@ -172,13 +183,15 @@ def limits_from_config(cfg) -> TareLimits:
 @dataclass(frozen=True)
 class TareVerdict:
     """Phase 0 in one value: the per-axis fit, the contact-axis sigma [N], drift and its
-    standard error [N/s], and the refusal (one line) or None."""
+    standard error [N/s], the refusal (one line) or None, and the contact-axis
+    :func:`repeat_probability` [-]."""
 
     result: TareResult
     sigma: float
     drift: float
     drift_se: float
     refusal: str | None
+    repeat_p: float = 1.0
 
 
 def phase0(times: Sequence[float], wrenches: Sequence, direction: Sequence[float],
@@ -190,4 +203,5 @@ def phase0(times: Sequence[float], wrenches: Sequence, direction: Sequence[float
     result = tare(times, wrenches)
     sigma, drift, se = axis_statistics(result, direction)
     why = tare_refusal(sigma, drift, se, cfg.controller.force_setpoint, limits_from_config(cfg))
-    return TareVerdict(result, sigma, drift, se, why)
+    along = [project(_as_rows([w])[0], direction) for w in wrenches]
+    return TareVerdict(result, sigma, drift, se, why, repeat_probability(along))

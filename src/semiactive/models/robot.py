@@ -200,3 +200,21 @@ def start_pose_above(axis: np.ndarray, surface_point: np.ndarray, distance: floa
     if orientation is not None:
         pose[3:] = orientation
     return pose
+
+
+class CurrentForceError:
+    """The error of a CB3's ``actual_TCP_force``, which it estimates from joint currents: a
+    few N (and tenths of N m) of slow error, here one sine per component with seeded
+    amplitude (1.5-3.5 N, 0.15-0.35 N m), frequency (0.05-0.3 Hz) and phase. The mock
+    controller and the simulator add it to the true wrench (an e-Series measures at the
+    flange: none)."""
+
+    def __init__(self, seed: int | None) -> None:
+        rng = np.random.default_rng(seed)
+        self.amp = np.concatenate([rng.uniform(1.5, 3.5, 3), rng.uniform(0.15, 0.35, 3)])
+        self.freq = rng.uniform(0.05, 0.3, 6)
+        self.phase = rng.uniform(0.0, 2 * math.pi, 6)
+
+    def at(self, t: float) -> np.ndarray:
+        """Error wrench [N, N m] at controller time ``t`` [s]."""
+        return self.amp * np.sin(2 * math.pi * self.freq * t + self.phase)

@@ -4,8 +4,10 @@ A sample is taken on the sensor's own time grid. Its value, per axis:
 
     y(t) = lowpass(true force)(t) + bias + drift * t + noise + spike,
 
-then the sample may be dropped (never delivered; its counter is still used, so the loss
-shows as a gap) and is received ``latency`` seconds after it was measured.
+then a failure may act on it (``environment.sensor_fault``: frozen, scale, drift; see
+:mod:`semiactive.config.sensor_fault`), then the sample may be dropped (never delivered;
+its counter is still used, so the loss shows as a gap) and is received ``latency`` seconds
+after it was measured.
 
 * **Device filter** (:class:`LowPass`): first order, cut-off from the OptoForce filter table
   :data:`FILTER_CUTOFF_HZ` (``sensor.lowpass_hz``: the one low-pass setting, read by
@@ -32,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from semiactive.config.rules import lowpass_delay  # noqa: F401 - re-exported
+from semiactive.config.sensor_fault import CONTACT_TRIGGER_N, SensorFault, parse_sensor_fault
 
 #: Low-pass cut-off [Hz] by OptoForce filter code (USB FILTER byte and RDT 0x0081 data);
 #: ``None`` = no filter.
@@ -70,7 +73,7 @@ class SensorErrors:
     """What a real sensor adds to the filtered force (see the module docstring).
 
     bias [N]; noise_std [N]; drift [N/s]; spike [N] with spike_rate [1/s]; drop: probability
-    that a sample is lost [-].
+    that a sample is lost [-]; fault: a failure to inject (None: the sensor works).
     """
 
     bias: float = 0.0
@@ -79,6 +82,7 @@ class SensorErrors:
     spike: float = 0.0
     spike_rate: float = 0.0
     drop: float = 0.0
+    fault: SensorFault | None = None
 
     def __post_init__(self) -> None:
         for name in ("noise_std", "spike", "spike_rate"):
@@ -93,10 +97,11 @@ class SensorErrors:
     @classmethod
     def from_config(cls, cfg) -> SensorErrors:
         """``sensor.bias`` and ``environment.force_noise``, ``force_drift``, ``force_spike``,
-        ``force_spike_rate``, ``sample_drop`` of a Config."""
+        ``force_spike_rate``, ``sample_drop``, ``sensor_fault`` of a Config."""
         e = cfg.environment
+        fault = None if e.sensor_fault is None else parse_sensor_fault(e.sensor_fault)
         return cls(cfg.sensor.bias, e.force_noise, e.force_drift, e.force_spike,
-                   e.force_spike_rate, e.sample_drop)
+                   e.force_spike_rate, e.sample_drop, fault)
 
 
 class LowPass:
@@ -133,6 +138,13 @@ class LowPass:
         return self.y
 
 
+def _where(cond, a, b):
+    """``a`` where ``cond`` else ``b``: a float for a scalar ``cond``, else element-wise."""
+    if np.ndim(cond) == 0:
+        return a if cond else b
+    return np.where(cond, a, b)
+
+
 class ErrorSource:
     """Draws the errors of :class:`SensorErrors` sample by sample (seeded).
 
@@ -148,6 +160,8 @@ class ErrorSource:
         self.noise_scale = None if noise_scale is None else np.asarray(noise_scale, dtype=float)
         self.spikes = 0
         self.dropped = 0
+        self.fault_onset: float | np.ndarray | None = None  # [s]; NaN where not yet
+        self._frozen = None
 
     def _along(self, value: float):
         return value if self.direction is None else value * self.direction
@@ -156,6 +170,12 @@ class ErrorSource:
         """The delivered value for filtered value ``y`` measured at ``t`` [s] by a sensor
         sampling every ``period`` [s]."""
         e = self.errors
+        fault = e.fault
+        on = None
+        if fault is not None:
+            on = self._fault_on(fault, t, y)
+            if fault.kind == "scale":
+                y = _where(on, y * fault.value, y)
         out = y
         offset = e.bias + e.drift * t
         if offset != 0.0:
@@ -169,6 +189,45 @@ class ErrorSource:
                 and self._rng.random() < -math.expm1(-e.spike_rate * period):
             self.spikes += 1
             out = out + self._along(e.spike if self._rng.random() < 0.5 else -e.spike)
+        if on is not None:
+            out = self._fault_after(fault, t, on, out)
+        return out
+
+    def _fault_on(self, fault: SensorFault, t: float, y):
+        """Whether the fault acts on this sample (a bool, or a bool array for element-wise
+        arrays), setting its onset on the first sample it acts on."""
+        if self.fault_onset is None:
+            self.fault_onset = np.full(np.shape(y), math.nan) \
+                if self.direction is None and np.ndim(y) else math.nan
+        if fault.at is not None:
+            due = t >= fault.at
+        elif self.direction is not None:
+            due = float(np.dot(np.asarray(y)[:3], self.direction[:3])) > CONTACT_TRIGGER_N
+        else:
+            due = np.asarray(y) > CONTACT_TRIGGER_N if np.ndim(y) else y > CONTACT_TRIGGER_N
+        onset = self.fault_onset
+        if isinstance(onset, np.ndarray):
+            started = ~np.isnan(onset)
+            np.copyto(onset, t, where=due & ~started)
+            return started | due
+        if onset == onset:
+            return True
+        if due:
+            self.fault_onset = t
+        return bool(due)
+
+    def _fault_after(self, fault: SensorFault, t: float, on, out):
+        """The delivered value under a drift or a freeze: a frozen element repeats the first
+        value it delivered under the fault, exactly."""
+        if fault.kind == "drift":
+            return out + self._along(_where(on, fault.value * (t - self.fault_onset), 0.0))
+        if fault.kind == "frozen":
+            if self._frozen is None:
+                self._frozen = (out, np.zeros(np.shape(on), dtype=bool))
+            held, was = self._frozen
+            out = _where(was, held, out)
+            self._frozen = (_where(np.logical_and(on, np.logical_not(was)), out, held),
+                            np.logical_or(was, on))
         return out
 
     def drop(self) -> bool:
@@ -224,6 +283,12 @@ class SimForceSensor:
     @property
     def dropped(self) -> int:
         return self._source.dropped
+
+    @property
+    def fault_onset(self) -> float | None:
+        """When the injected fault set in [s, sensor time] (None: no fault, or not yet)."""
+        t = self._source.fault_onset
+        return None if t is None or np.ndim(t) or t != t else float(t)
 
     def observe(self, t: float, force) -> None:
         """Feed the true force at knot time ``t`` (non-decreasing); emits due samples."""

@@ -116,6 +116,7 @@ class LoopOutcome:
     overruns: int = 0
     bias: list[float] = field(default_factory=lambda: [0.0] * 6)
     noise_sigma: float = 0.0
+    repeat_p: float = 1.0  # the tare's chance of one exact repeat (core.tare.repeat_probability)
     drift: float = 0.0
     retracted: bool = False
     retract_error: str | None = None
@@ -236,7 +237,7 @@ def _cycles(trial: Trial, progress) -> str | None:
     # built before the watchdog is armed: a schedule's design takes tens of milliseconds,
     # longer than the watchdog waits for the first command
     pipe = ContactPipeline(cfg, trial.estimator, noise_sigma=out.noise_sigma,
-                           tcp_offset=trial.tcp_offset,
+                           tcp_offset=trial.tcp_offset, repeat_p=out.repeat_p,
                            schedule_estimator=trial.schedule_estimator)
     if not robot.arm_watchdog():
         raise RuntimeError("the robot's watchdog could not be armed; not moving")
@@ -368,6 +369,7 @@ def tare(trial: Trial) -> str | None:
         meter.bias = [float(b) for b in verdict.result.bias]
         out.bias = list(meter.bias)
         out.noise_sigma, out.drift = verdict.sigma, verdict.drift
+        out.repeat_p = verdict.repeat_p
         if robot_f:
             trial.tcp_offset = sum(robot_f) / len(robot_f)
         if verdict.refusal is not None:

@@ -39,7 +39,7 @@ from semiactive.estimation.build import build_estimator, build_schedule_estimato
 from semiactive.models.cell import contact_axis, work_cell
 from semiactive.models.environment import make_contact_model
 from semiactive.models.robot import START_POSITION as MODEL_START
-from semiactive.models.robot import ForceDrivenMass
+from semiactive.models.robot import CurrentForceError, ForceDrivenMass
 from semiactive.models.sensor import SensorErrors, SimForceSensor, measurement_delay
 from semiactive.trial.loop import ListSink, LoopOutcome, run_loop
 from semiactive.trial.recorder import COLUMNS
@@ -164,6 +164,9 @@ class SimWorld:
     def _init_speedl(self) -> None:
         cfg = self.cfg
         self.tick = cfg.robot_period()
+        # seeded as the mock controller seeds it: a twin run sees the same error
+        self._force_error = None if cfg.robot.profile != "cb3" \
+            else CurrentForceError(cfg.simulation.seed)
         self.cell = work_cell(cfg, self._stiffness)
         self.robot = self.cell.robot
         self.t_tick = float(self._rng.uniform(-self.tick, 0.0))  # robot tick phase
@@ -200,19 +203,34 @@ class SimWorld:
         self._v_cmd = v
         return f_c
 
-    def _publish(self) -> None:
+    def _publish(self, wrench) -> None:
+        """The state the robot reports at this tick; ``wrench``: the true base-frame wrench
+        (6,) or the flat wall's normal force [N] (its wrench ``-f axis``), None for many."""
         if self.n is None:
-            self._pub = (self.t_tick, self.robot.pose.tolist(), self.robot.speed.tolist())
+            # the robot's own actual_TCP_force: the true wrench, plus a CB3's estimation error
+            if isinstance(wrench, np.ndarray):
+                w = wrench.tolist()
+            else:
+                w = [-wrench * a for a in self._axis_l] + [0.0, 0.0, 0.0]
+            if self._force_error is not None:
+                w = [a + b for a, b in zip(w, self._force_error.at(self.t_tick).tolist(),
+                                           strict=True)]
+            self._pub = (self.t_tick, self.robot.pose.tolist(), self.robot.speed.tolist(), w)
         else:
-            self._pub = (self.t_tick, self.robot.pose.copy(), self.robot.speed.copy())
+            self._pub = (self.t_tick, self.robot.pose.copy(), self.robot.speed.copy(), None)
 
     def _controller_tick(self) -> None:
         """One controller cycle at ``t_tick``: the state measured now is published, the
         commands that arrived by now are latched, and the motion runs to the next tick (so a
         command shows in the state one tick after it was latched, as on a UR)."""
-        self.sensor.observe(self.t_tick, self.cell.wrench_base()[:3] if self.vector
-                            else self.cell.contact_force())
-        self._publish()
+        if self.vector:
+            wrench = self.cell.wrench_base()
+            self.sensor.observe(self.t_tick, wrench[:3])
+        else:
+            f = self.cell.contact_force()
+            self.sensor.observe(self.t_tick, f)
+            wrench = None if self.n is not None else f  # a flat wall pushes back along -axis
+        self._publish(wrench)
         if self.n is None:
             while self._pending and self._pending[0][0] <= self.t_tick:
                 _, v = self._pending.pop(0)
@@ -265,7 +283,7 @@ class SimWorld:
             a = self._axis_l
             return SimState(self.t, CONTROLLER_UPTIME + self.t, [c * x for c in a] + [0.0] * 3,
                             [c * v for c in a] + [0.0] * 3)
-        t_tick, pose, speed = self._pub
+        t_tick, pose, speed, force = self._pub
         if self._pos_noise:
             n = float(self._rng.normal(0.0, self._pos_noise))
             if self.n is None:
@@ -273,7 +291,7 @@ class SimWorld:
             else:
                 pose = pose.copy()
                 pose[:3] += n * self.axis[:, None]
-        return SimState(self.t, CONTROLLER_UPTIME + t_tick, pose, speed)
+        return SimState(self.t, CONTROLLER_UPTIME + t_tick, pose, speed, force)
 
     def send(self, twist) -> bool:
         if self.paper:
@@ -353,7 +371,7 @@ def simulate(cfg: Config, seed: int | None = None, sensor_phase: float | None = 
     sink = ListSink()
     outcome = run_loop(cfg, world, world, world, sink, estimator, sim_force_delay(cfg),
                        schedule_estimator=build_schedule_estimator(cfg, k_true))
-    truth = dict(world.truth, stiffness=k_true)
+    truth = dict(world.truth, stiffness=k_true, sensor_fault_onset=world.sensor.fault_onset)
     step_ns = [int(us * 1000.0) for us in outcome.step_us]
     table = np.frombuffer(sink.data, dtype=float).reshape(-1, len(COLUMNS))
     return SimResult(table, outcome.stop_reason, step_ns, truth, outcome)

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from semiactive.mock.ur.profiles import UR10_HOME_Q
+from semiactive.models.robot import CurrentForceError
 from semiactive.worlds.ur_constants import (
     JOINT_MODE_RUNNING,
     ROBOT_BIT_POWER_ON,
@@ -88,21 +89,6 @@ def initial_values(robot_mode: int) -> dict[str, tuple]:
         for i in BIT_REGISTERS:
             v[f"{io}_bit_register_{i}"] = (False,)
     return v
-
-
-class CurrentForceError:
-    """CB3 ``actual_TCP_force`` is estimated from joint currents: a few N (and tenths of
-    N m) of slow error, here a sum of sines with seeded amplitude, frequency and phase."""
-
-    def __init__(self, seed: int | None) -> None:
-        rng = np.random.default_rng(seed)
-        self.amp = np.concatenate([rng.uniform(1.5, 3.5, 3), rng.uniform(0.15, 0.35, 3)])
-        self.freq = rng.uniform(0.05, 0.3, 6)
-        self.phase = rng.uniform(0.0, 2 * math.pi, 6)
-
-    def at(self, t: float) -> np.ndarray:
-        """Error wrench [N, N m] at controller time ``t`` [s]."""
-        return self.amp * np.sin(2 * math.pi * self.freq * t + self.phase)
 
 
 class ControllerIO:

@@ -40,7 +40,7 @@ from semiactive.mock.ur.events import EventLog, WaitsForEvents
 from semiactive.mock.ur.faults import FORCE_SPIKE_N, FaultSchedule, parse_fault
 from semiactive.mock.ur.kinematics import MODELS
 from semiactive.mock.ur.machine import UNLOCK_DELAY, IdleProgram, Machine
-from semiactive.mock.ur.outputs import ControllerIO, CurrentForceError
+from semiactive.mock.ur.outputs import ControllerIO
 from semiactive.mock.ur.primary_port import PrimarySession, Streams
 from semiactive.mock.ur.profiles import PROFILES, UR10_HOME_Q, tool_orientation
 from semiactive.mock.ur.rtde_session import RtdeSession
@@ -49,7 +49,7 @@ from semiactive.mock.ur.sockets import CATCH_UP_TICKS, Conn, SocketLoop
 from semiactive.mock.ur.urscript import Arm, MotionError
 from semiactive.mock.ur.urscript.program import ScriptProgram
 from semiactive.models.cell import contact_axis, work_cell
-from semiactive.models.robot import WorkCell
+from semiactive.models.robot import CurrentForceError, WorkCell
 from semiactive.worlds.ur_constants import (
     DASHBOARD_PORT,
     PRIMARY_PORT,
