@@ -14,15 +14,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from semiactive.trial import recorder
-from semiactive.trial.recorder import (
-    COLUMNS,
-    CsvRecorder,
-    TrialFileError,
-    read_csv,
-    read_summary,
-    write_json,
-)
+from semiactive.trial import files, recorder
+from semiactive.trial.files import write_json
+from semiactive.trial.recorder import COLUMNS, CsvRecorder, TrialFileError, read_csv, read_summary
 
 HEADER_BYTES = len(",".join(COLUMNS)) + 1
 
@@ -134,13 +128,13 @@ def test_write_json_is_atomic(tmp_path, monkeypatch):
     p = tmp_path / "summary.json"
     write_json(p, {"stop_reason": "completed", "peak_force_N": math.inf})
     assert json.loads(p.read_text()) == {"stop_reason": "completed", "peak_force_N": None}
-    real = recorder._write_file
+    real = files._write_file
 
     def half_then_full(path, payload):
         real(path, payload[: len(payload) // 2])
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
-    monkeypatch.setattr(recorder, "_write_file", half_then_full)
+    monkeypatch.setattr(files, "_write_file", half_then_full)
     with pytest.raises(OSError):
         write_json(p, {"stop_reason": "force_limit", "note": "x" * 1000})
     assert json.loads(p.read_text())["stop_reason"] == "completed"  # the old file, whole
@@ -154,7 +148,7 @@ def test_write_json_is_atomic(tmp_path, monkeypatch):
 
 def test_a_summary_that_cannot_be_written_still_says_why_the_trial_ended(tmp_path,
                                                                          monkeypatch):
-    from semiactive.trial.recorder import write_summary
+    from semiactive.trial.files import write_summary
 
     p = tmp_path / "summary.json"
     assert write_summary(p, {"stop_reason": "completed"}) is None
@@ -163,14 +157,80 @@ def test_a_summary_that_cannot_be_written_still_says_why_the_trial_ended(tmp_pat
     def full(path, payload):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
-    monkeypatch.setattr(recorder, "_write_file", full)
+    monkeypatch.setattr(files, "_write_file", full)
     line = write_summary(p, {"stop_reason": "force_limit"})
-    assert line == f"{p}: not written (No space left on device); the trial ended: force_limit"
+    assert line == (f"{p}: not written (No space left on device), nor beside it; the trial "
+                    "ended: force_limit")
     assert json.loads(p.read_text()) == {"stop_reason": "completed"}  # the old one, whole
 
 
+def test_a_summary_the_folder_refuses_goes_beside_it_and_says_where(tmp_path, monkeypatch):
+    from semiactive.trial.files import summary_fallbacks, write_summary
+
+    folder = tmp_path / "trial"
+    folder.mkdir()
+    p = folder / "summary.json"
+    real = files._write_file
+
+    def full_inside(path, payload):
+        if Path(path).parent == folder:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        real(path, payload)
+
+    monkeypatch.setattr(files, "_write_file", full_inside)
+    line = write_summary(p, {"stop_reason": "force_limit"})
+    beside = summary_fallbacks(p)[0]
+    assert beside == tmp_path / "trial.summary.json"
+    assert line == (f"{p}: not written (No space left on device); written to {beside} "
+                    "instead; the trial ended: force_limit")
+    assert json.loads(beside.read_text()) == {"stop_reason": "force_limit"}
+    assert not p.exists()
+
+
+class ReservedDisk:
+    """A file on a disk that is full while the trial's reserve file exists."""
+
+    def __init__(self, path, reserve):
+        self._f = open(path, "wb", buffering=0)  # noqa: SIM115
+        self.reserve = reserve
+        self.closed = False
+
+    def write(self, b):
+        if self.reserve.exists() and self._f.tell() > HEADER_BYTES:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return self._f.write(b)
+
+    def __getattr__(self, name):
+        return getattr(self._f, name)
+
+    def close(self):
+        self.closed = True
+        self._f.close()
+
+
+def test_a_full_disk_spends_the_reserve_on_the_last_rows_and_stops_the_trial(tmp_path):
+    """The reserve set aside at the start is given up when the disk fills: the rows the disk
+    refused and every later one (the stop row) are kept, and the write that met the full disk
+    raises once so that the loop stops the robot."""
+    reserve = files.reserve_space(tmp_path)
+    assert reserve.stat().st_size == files.RESERVE_BYTES
+    path = tmp_path / "t.csv"
+    rec = CsvRecorder(path, flush_interval=0.0, opener=lambda p: ReservedDisk(p, reserve),
+                      reserve=reserve)
+    raised = []
+    for i in range(10):
+        try:
+            rec.write(_row(i))
+        except recorder.RecordingError as e:
+            raised.append(str(e))
+    rec.close()
+    assert len(raised) == 1 and "disk full" in raised[0] and rec.error is None
+    assert not reserve.exists()
+    np.testing.assert_array_equal(read_csv(path)["timestamp"], np.arange(10) + 100.25)
+
+
 def test_append_line_is_whole_or_nothing(tmp_path):
-    from semiactive.trial.recorder import append_line
+    from semiactive.trial.files import append_line
 
     p = tmp_path / "trial.csv"
     p.write_text("timestamp,F\n0.0,1.0\n")

@@ -70,14 +70,25 @@ def _cfg(*sets):
     return config.load(BALLOON, MARGINS + list(sets))
 
 
+def _program_ended(mock, after: float) -> float | None:
+    """When the robot's program was ended after ``after``: by its RTDE watchdog or by a
+    dashboard ``stop`` (the runner's watchdog sends one when the runner dies)."""
+    mock.wait_event("watchdog", timeout=2.0, after=after)
+    ends = [e["t"] for e in mock.events_named("watchdog") if e["t"] >= after]
+    ends += [e["t"] for e in mock.events_named("dashboard")
+             if e["t"] >= after and e.get("cmd") == "stop"]
+    return min(ends) if ends else None
+
+
 def _no_traceback(err: str) -> None:
     assert "Traceback" not in err, err
 
 
-# ----------------------------------------------------------------- (a) SIGINT / SIGTERM
+# ----------------------------------------------------------------- (a) SIGINT / SIGTERM / SIGHUP
 @pytest.mark.parametrize("sig,host", [(signal.SIGINT, "127.0.0.160"),
-                                      (signal.SIGTERM, "127.0.0.161")],
-                         ids=["SIGINT", "SIGTERM"])
+                                      (signal.SIGTERM, "127.0.0.161"),
+                                      (signal.SIGHUP, "127.0.0.173")],
+                         ids=["SIGINT", "SIGTERM", "SIGHUP"])
 def test_signal_mid_trial_stops_robot_and_writes_summary(tmp_path, sig, host):
     sets = ("trial.duration=3.0",)
     out = tmp_path / "trial"
@@ -130,8 +141,9 @@ def test_kill9_leaves_trial_csv_readable_to_the_last_100ms(tmp_path):
             if p.poll() is None:
                 p.kill()
                 p.communicate()
-        # the robot side: the RTDE watchdog ends the program once commands stop
-        wd = mock.wait_event("watchdog", timeout=2.0, after=t_kill)
+        # the robot side: the RTDE watchdog ends the program once commands stop, unless the
+        # runner's watchdog asked the dashboard to stop it first
+        wd = _program_ended(mock, t_kill)
     assert p.returncode == -signal.SIGKILL
     # the runner's watchdog process outlives it and says why the trial ended
     deadline = time.monotonic() + 5.0
@@ -148,7 +160,42 @@ def test_kill9_leaves_trial_csv_readable_to_the_last_100ms(tmp_path):
     lag = (t_kill - t0) - ts[-1]
     assert lag <= 0.1, f"last readable row {lag * 1000:.0f} ms before the kill"
     assert {1, 2} <= set(cols["phase"].astype(int).tolist())
-    assert wd is not None and wd["t"] - t_kill < 1.0, "the watchdog did not stop the program"
+    assert wd is not None and wd - t_kill < 1.0, "nothing stopped the program"
+
+
+def test_a_kill_of_the_whole_process_group_still_leaves_a_stop_row_and_a_summary(tmp_path):
+    """``kill -KILL -- -PGID`` (a service manager's last resort, a closed terminal's group):
+    the runner dies without a word, but its watchdog lives in a session of its own and
+    writes the stop row and the summary; the robot's own watchdog has stopped the arm."""
+    sets = ("trial.duration=3.0",)
+    host = "127.0.0.174"
+    out = tmp_path / "trial"
+    with MockProcess(_cfg(*sets), host=host, sensor="udp") as mock:
+        p = subprocess.Popen(_argv(host, out, *sets), stdin=subprocess.DEVNULL,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             env=_env(), cwd=out.parent, start_new_session=True)
+        try:
+            first = mock.wait_event("speedL", timeout=15.0)
+            assert first is not None, "the trial never moved"
+            time.sleep(max(0.0, first["t"] + 1.5 - time.monotonic()))
+            t_kill = time.monotonic()
+            os.killpg(p.pid, signal.SIGKILL)
+            p.communicate(timeout=10.0)
+        finally:
+            if p.poll() is None:
+                p.kill()
+                p.communicate()
+        wd = _program_ended(mock, t_kill)
+    assert p.returncode == -signal.SIGKILL
+    deadline = time.monotonic() + 5.0
+    while not (out / "summary.json").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    s = _summary(out)
+    assert s["stop_reason"] == "internal_error" and "killed" in s["error"]
+    cols = read_csv(out / "trial.csv")
+    assert cols["phase"][-1] == 5                      # the guard's stop row
+    assert not (out / ".reserve").exists()             # its space given back for the summary
+    assert wd is not None and wd - t_kill < 1.0, "nothing stopped the program"
 
 
 # ----------------------------------------------------------------- (c) refusals

@@ -104,8 +104,9 @@ def _trial_dir(args, mode: str, cfg: Config) -> Path:
 def write_sim_trial(cfg: Config, result, out: Path, plot: bool = True,
                     config_path: str | None = None, overrides: list[str] | None = None) -> dict:
     """Write trial.csv, trial.json, summary.json (and trial.png) for a simulation."""
+    from semiactive.trial.files import write_json
     from semiactive.trial.folder import limits_record, trial_header
-    from semiactive.trial.recorder import COLUMNS, CsvRecorder, write_json
+    from semiactive.trial.recorder import COLUMNS, CsvRecorder
     from semiactive.trial.summary import summarise
 
     out.mkdir(parents=True, exist_ok=True)
@@ -338,7 +339,9 @@ def build_parser() -> argparse.ArgumentParser:
     def out_and_force(sp, default):
         sp.add_argument("--out", metavar="DIR", help=f"trial folder (default {default}); an "
                         "existing non-empty folder is refused unless --force")
-        sp.add_argument("--force", action="store_true", help="write into an existing --out")
+        sp.add_argument("--force", action="store_true",
+                        help="empty a former trial's --out first (a folder holding other "
+                             "files is refused)")
 
     sp = command("demo", "balloon trial against the mock UR10 and mock sensor (a child process "
                          "on loopback), driven through the real ur_rtde client")

@@ -71,7 +71,7 @@ def write_outputs(result: TuneResult, out_dir: str | Path) -> dict[str, Path]:
     """tune.json, pareto.png, overlay.yaml (config overlay) and overlay.set (--set lines)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    from semiactive.trial.recorder import write_json
+    from semiactive.trial.files import write_json
 
     def cd(c: Candidate | None):
         return None if c is None else asdict(c)

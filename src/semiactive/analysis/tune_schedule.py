@@ -175,7 +175,7 @@ def cli_tune_schedule(cfg: Config, config_path: str, max_overshoot: float,
                       out_dir: str | None) -> int:
     """``semiactive tune`` for the scheduled law (:mod:`semiactive.analysis.tune_schedule`):
     ``--stiffness LO:HI`` replaces the declared range; ``--from`` is the paper law's."""
-    from semiactive.trial.recorder import write_json
+    from semiactive.trial.files import write_json
 
     if from_dir is not None:
         raise ValueError("--from: the scheduled law learns the stiffness in every trial; "

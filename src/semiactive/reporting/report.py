@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from semiactive.trial.recorder import read_csv, read_json_object, read_summary, write_text_atomic
+from semiactive.trial.files import write_text_atomic
+from semiactive.trial.recorder import read_csv, read_json_object, read_summary
 
 #: the trial.csv columns the overlay reads
 OVERLAY_COLUMNS = ("timestamp", "phase", "s", "x", "F", "F_d")

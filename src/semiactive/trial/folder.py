@@ -1,7 +1,8 @@
 """Trial folders: never overwritten, dated, and self-describing (``trial.json``'s header).
 
 A trial writes into a folder of its own: ``--out DIR`` must not exist yet (or be empty)
-unless ``--force``; without ``--out`` the folder is ``trials/<mode>-<config>-<date>-<time>``
+unless ``--force``, which empties a former trial's folder first (and refuses one that holds
+anything else); without ``--out`` the folder is ``trials/<mode>-<config>-<date>-<time>``
 made unique with a counter. The folder is created and probed for writing before anything
 connects to a robot.
 """
@@ -18,6 +19,7 @@ import sys
 from pathlib import Path
 
 from semiactive.core.pipeline import PHASE_NAMES
+from semiactive.trial.files import RESERVE_NAME, summary_fallbacks
 from semiactive.trial.recorder import package_versions
 
 TRIALS_ROOT = Path("trials")
@@ -39,15 +41,47 @@ def default_trial_dir(mode: str, name: str, root: Path = TRIALS_ROOT,
     return p
 
 
+#: what a trial writes into its folder (and ``--force`` may therefore delete)
+TRIAL_FILES = frozenset({"trial.csv", "trial.json", "summary.json", "trial.png", "rtde.log",
+                         "report.md", "report.png", RESERVE_NAME, ".write-probe"})
+
+
+def _is_trial_file(p: Path) -> bool:
+    """One of :data:`TRIAL_FILES`, or a temporary file of an atomic write (``.NAME.PID.tmp``)."""
+    n = p.name
+    return p.is_file() and (n in TRIAL_FILES or (n.startswith(".") and n.endswith(".tmp")))
+
+
+def _empty_trial_dir(out: Path) -> None:
+    """Delete a former trial's files from ``out`` (and the summary it may have left beside
+    the folder), so that nothing of it stays beside the new one; a folder holding anything
+    else is refused, untouched."""
+    others = sorted(p.name for p in out.iterdir() if not _is_trial_file(p))
+    if others:
+        shown = ", ".join(others[:3]) + (" ..." if len(others) > 3 else "")
+        raise FolderError(f"--out {out}: --force empties a former trial's folder, and this one "
+                          f"holds what a trial does not write ({shown}); not touched")
+    beside = summary_fallbacks(out / "summary.json")[0]
+    try:
+        for p in [*out.iterdir(), beside]:
+            if p.exists():
+                p.unlink()
+    except OSError as e:
+        raise FolderError(f"--out {out}: cannot empty it ({e.strerror or e})") from None
+
+
 def prepare_trial_dir(out: Path, force: bool = False) -> Path:
     """Create ``out`` for a new trial and prove it writable. An existing non-empty folder is
-    refused unless ``force`` (then the trial's own files are replaced and other files are
-    left alone); a file in its place is always refused. Raises :class:`FolderError`."""
+    refused unless ``force``; then a former trial's files are deleted first (a folder holding
+    other files is refused). A file in its place is always refused. Raises
+    :class:`FolderError`."""
     if out.exists() and not out.is_dir():
         raise FolderError(f"--out {out}: is a file, not a folder")
-    if out.is_dir() and any(out.iterdir()) and not force:
-        raise FolderError(f"--out {out}: folder exists and is not empty (an earlier trial?); "
-                          "choose another folder or pass --force")
+    if out.is_dir() and any(out.iterdir()):
+        if not force:
+            raise FolderError(f"--out {out}: folder exists and is not empty (an earlier "
+                              "trial?); choose another folder or pass --force")
+        _empty_trial_dir(out)
     if not out.exists():
         _CREATED.add(out.resolve())
     try:

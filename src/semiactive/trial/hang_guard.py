@@ -13,13 +13,17 @@ a pipe (one byte, never blocking). If no beat arrives for ``deadline`` seconds t
 4. kills the runner (SIGKILL: a hung process holding the GIL runs no signal handler), and
 5. says so in one line on stderr.
 
-If the runner ends without saying ``done`` (killed from outside), the guard writes a summary
-that says so. A runner that finishes normally writes ``done`` and closes the pipe.
+If the runner ends without saying ``done`` (killed from outside: SIGKILL, a kill of its
+process group), the guard asks the dashboard to stop, then writes the stop row and a summary
+that says so. The guard runs in a session of its own, so what ends the runner's process
+group (a lost terminal's SIGHUP, ``kill -- -PGID``, a service manager stopping the group's
+leader) does not end it. Before it writes, it frees the space the runner set aside
+(:func:`~semiactive.trial.recorder.reserve_space`). A runner that finishes normally writes
+``done`` and closes the pipe.
 """
 
 from __future__ import annotations
 
-import math
 import os
 import select
 import signal
@@ -29,9 +33,9 @@ import sys
 import time
 from pathlib import Path
 
-from semiactive.trial.recorder import COLUMNS, append_line, write_summary
+from semiactive.trial.files import RESERVE_NAME, append_line, release_reserve, write_summary
+from semiactive.trial.recorder import stop_row
 
-PHASE_STOPPED = 5.0
 DEFAULT_DEADLINE = 5.0  # [s] without a beat: hung (ur_rtde reconnect attempts block ~2 s each)
 
 
@@ -46,8 +50,9 @@ class HangGuard:
         args = [sys.executable, "-m", "semiactive.trial.hang_guard", str(out),
                 repr(t0_monotonic), robot_host or "", str(dashboard_port), repr(deadline),
                 str(os.getpid())]
+        # its own session: a signal to the runner's process group does not reach it
         self.proc = subprocess.Popen(args, stdin=self._r, close_fds=True,
-                                     stdout=subprocess.DEVNULL)
+                                     stdout=subprocess.DEVNULL, start_new_session=True)
         os.close(self._r)
         self._closed = False
 
@@ -90,11 +95,7 @@ def _dashboard_stop(host: str, port: int) -> str:
 
 
 def _stop_row(t: float) -> str:
-    row = [math.nan] * len(COLUMNS)
-    row[0] = t
-    row[COLUMNS.index("phase")] = PHASE_STOPPED
-    row[COLUMNS.index("in_contact")] = 0.0
-    return ",".join("nan" if v != v else f"{v:.9g}" for v in row) + "\n"
+    return ",".join("nan" if v != v else f"{v:.9g}" for v in stop_row(t)) + "\n"
 
 
 def _repair_and_append(csv: Path, t: float) -> int:
@@ -137,9 +138,12 @@ def main(argv: list[str]) -> int:
             chunk = os.read(fd, 4096)
             if not chunk:  # the runner is gone
                 if b"done" not in tail:
+                    reply = _dashboard_stop(host, port) if host else "no robot address"
+                    release_reserve(out / RESERVE_NAME)
                     rows = _repair_and_append(out / "trial.csv", now - t0)
                     _summary(out, "internal_error", "the runner ended without writing its "
-                             "summary (killed?)", rows, None)
+                             f"summary (killed?); the runner watchdog asked the robot to stop "
+                             f"(dashboard: {reply})", rows, None)
                 return 0
             tail = (tail + chunk)[-8:]
             last = now
@@ -151,6 +155,7 @@ def main(argv: list[str]) -> int:
                 os.kill(parent, signal.SIGKILL)
             except ProcessLookupError:
                 pass
+            release_reserve(out / RESERVE_NAME)
             rows = _repair_and_append(out / "trial.csv", now - t0)
             why = (f"the trial loop stopped advancing for {silent:.1f} s (hung in a blocking "
                    f"call); the runner watchdog asked the robot to stop (dashboard: {reply}) "

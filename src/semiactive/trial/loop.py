@@ -38,6 +38,7 @@ record.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 import traceback
@@ -59,6 +60,7 @@ from semiactive.core.tare import phase0
 from semiactive.core.timing import RemoteClock
 from semiactive.trial.meter import ZERO_TWIST, Meter, Reading
 from semiactive.trial.ports import Clock, RobotPort, SensorPort
+from semiactive.trial.recorder import stop_row
 from semiactive.trial.rows import PlaceholderResult, trial_row
 
 RETRACT_TIMEOUT = 15.0  # [s] a retract after a stop gives up after this long
@@ -198,6 +200,8 @@ def run_loop(cfg, robot: RobotPort, sensor: SensorPort, clock: Clock, rec: RowSi
         out.stop_reason = reason or safety.INTERNAL_ERROR
     except BaseException as e:  # noqa: BLE001 - every exit path stops the robot first
         _stop_robot(trial)
+        with contextlib.suppress(Exception):  # the stop in the record (a full disk: the reserve)
+            rec.write(stop_row(clock.now() - t0))
         if isinstance(e, KeyboardInterrupt):
             out.stop_reason = safety.INTERRUPTED
         else:

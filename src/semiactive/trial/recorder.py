@@ -4,7 +4,8 @@ Columns follow the RTDE naming style (vectors expanded ``_0.._5``); see ``docs/i
 Rows are appended and handed to the OS at least every ``flush_interval`` seconds (0.1 s), so a
 crash or ``kill -9`` leaves every row up to the last flush readable. The file holds whole lines
 only, also when the disk fills up (:class:`CsvRecorder` cuts a short write back and reports it
-in ``error``); ``summary.json`` and ``trial.json`` are replaced atomically (:func:`write_json`).
+in ``error``); ``summary.json`` and ``trial.json`` are replaced atomically
+(:func:`semiactive.trial.files.write_json`).
 :func:`read_csv` reads a trial back, leniently for the loop's own file or strictly
 (:class:`TrialFileError`) for a file a user names; :func:`read_summary` checks a summary.json.
 """
@@ -19,6 +20,9 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+from semiactive.core.cycle import PHASE_STOPPED
+from semiactive.trial.files import _write_all, release_reserve
 
 VECTOR_COLUMNS = ("actual_TCP_pose", "actual_TCP_speed", "ft", "cmd_speed")
 SCALAR_COLUMNS = (
@@ -73,22 +77,6 @@ class TrialFileError(ValueError):
     """A trial file that cannot be used; ``str()`` is one line naming the file and the problem."""
 
 
-def _write_all(write: Callable[[memoryview], int], data: bytes) -> None:
-    """Call ``write`` (an unbuffered write: returns the bytes it took) until ``data`` is out.
-    An OSError carries ``written``: the bytes that reached the file before it."""
-    view = memoryview(data)
-    done = 0
-    try:
-        while done < len(data):
-            n = write(view[done:])
-            if not n:  # a write that accepts nothing would loop forever
-                raise OSError(errno.EIO, "write accepted 0 bytes")
-            done += n
-    except OSError as e:
-        e.written = done
-        raise
-
-
 def _open_raw(path: Path):
     """The recorder's file: unbuffered binary, so a write's return value is what reached the
     OS (the recorder does its own buffering of whole lines)."""
@@ -114,11 +102,20 @@ class CsvRecorder:
     The header is written in the constructor; an ``OSError`` there is raised (nothing was
     recorded yet, the trial must not start). ``opener(path)`` returns the binary file
     (default: unbuffered ``open``); tests inject a failing one.
+
+    ``reserve``: a file of space set aside at the start (:func:`reserve_space`). When the
+    disk is full it is deleted and the refused rows written again into the space it held;
+    the ``write`` that met the full disk still raises (once, ``full`` says why), so the loop
+    stops the robot, but later rows (the stop row) and the summary have room.
     """
 
     def __init__(self, path: str | Path, flush_interval: float = 0.1,
-                 opener: Callable[[Path], Any] | None = None) -> None:
+                 opener: Callable[[Path], Any] | None = None,
+                 reserve: Path | None = None) -> None:
         self.path = Path(path)
+        self.reserve = reserve
+        self.full: str | None = None
+        self._full_raised = False
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.flush_interval = flush_interval
         self.error: str | None = None
@@ -178,6 +175,9 @@ class CsvRecorder:
             if self.error is not None:
                 self._raised = True
                 raise RecordingError(self._errno, self.error)
+            if self.full is not None and not self._full_raised:
+                self._full_raised = True
+                raise RecordingError(errno.ENOSPC, self.full)
 
     def flush(self) -> None:
         """Hand the buffered rows to the OS (whole lines only); never raises OSError (a
@@ -190,7 +190,20 @@ class CsvRecorder:
         except OSError as e:
             kept = getattr(e, "lines_kept", 0)
             self.rows_on_disk += kept
-            self._fail(e, len(lines) - kept)
+            rest = lines[kept:]
+            lost = len(rest)
+            if e.errno == errno.ENOSPC and release_reserve(self.reserve):
+                try:
+                    self.rows_on_disk += self._put("".join(rest).encode())
+                except OSError as again:
+                    e = again
+                    self.rows_on_disk += getattr(again, "lines_kept", 0)
+                    lost -= getattr(again, "lines_kept", 0)
+                else:
+                    self.full = (f"{self.path}: disk full (errno {errno.ENOSPC}); the space "
+                                 "reserved at the start holds the last rows")
+                    return
+            self._fail(e, lost)
 
     def _fail(self, e: OSError, lost: int) -> None:
         self.dropped += lost
@@ -246,80 +259,14 @@ def package_versions() -> dict[str, str | None]:
     return out
 
 
-def _write_file(path: Path, payload: bytes) -> None:
-    """Write ``payload`` to a new file ``path`` and ``fsync`` it (OSError on failure)."""
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
-    try:
-        _write_all(lambda b: os.write(fd, b), payload)
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def write_text_atomic(path: str | Path, text: str) -> None:
-    """Replace ``path`` by ``text`` atomically: a temporary file in the same folder, fsync,
-    rename. On any failure (disk full, ...) the earlier file, if any, is untouched, the
-    temporary file is removed and the error is raised."""
-    p = Path(path)
-    tmp = p.with_name(f".{p.name}.{os.getpid()}.tmp")
-    try:
-        _write_file(tmp, text.encode())
-        os.replace(tmp, p)
-    except BaseException:
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
-        raise
-
-
-def write_json(path: str | Path, data: Any) -> None:
-    """Write ``data`` as indented JSON with :func:`write_text_atomic`; inf/nan become null.
-    Unserialisable data raises before any file is touched."""
-    write_text_atomic(path, json.dumps(_clean(data), indent=2, allow_nan=False) + "\n")
-
-
-def append_line(path: str | Path, line: str, opener: Callable[[Path], Any] | None = None
-                ) -> None:
-    """Append one whole ``line`` (ending in a newline) to ``path`` and fsync, or leave the
-    file as it was: a failed or short write is cut back and the OSError raised (for a stop
-    row added after the recorder is closed, e.g. by a watchdog)."""
-    if not line.endswith("\n"):
-        raise ValueError("append_line: the line must end with a newline")
-    p = Path(path)
-    f = (opener or (lambda q: open(q, "ab", buffering=0)))(p)  # noqa: SIM115
-    try:
-        size = f.seek(0, os.SEEK_END)
-        try:
-            _write_all(f.write, line.encode())
-            os.fsync(f.fileno())
-        except OSError:
-            f.truncate(size)
-            raise
-    finally:
-        f.close()
-
-
-def write_summary(path: str | Path, summary: dict) -> str | None:
-    """Write ``summary.json`` with :func:`write_json`. Returns None, or -- when even that
-    fails (disk full) -- the one line for stderr that still says why the trial ended:
-    ``"<path>: not written (<OS error>); the trial ended: <stop_reason>"``."""
-    try:
-        write_json(path, summary)
-    except OSError as e:
-        reason = summary.get("stop_reason", "unknown") if isinstance(summary, dict) else "?"
-        return f"{path}: not written ({e.strerror or e}); the trial ended: {reason}"
-    return None
-
-
-def _clean(v: Any) -> Any:
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, dict):
-        return {k: _clean(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_clean(x) for x in v]
-    return v
+def stop_row(t: float) -> list[float]:
+    """A row that only says "stopped" (phase 5) at ``t`` [s]: for a stop that no cycle
+    recorded (an exception in the loop, a runner ended from outside)."""
+    row = [math.nan] * len(COLUMNS)
+    row[0] = t
+    row[COLUMNS.index("phase")] = float(PHASE_STOPPED)
+    row[COLUMNS.index("in_contact")] = 0.0
+    return row
 
 
 def _lines(path: Path):

@@ -31,6 +31,13 @@ from semiactive.core.schedule import DampingSchedule, max_approach_speed
 from semiactive.estimation.build import build_estimator, build_schedule_estimator
 from semiactive.models.sensor import filter_code_for, measurement_delay
 from semiactive.trial.console import LiveStatus, native_output_to
+from semiactive.trial.files import (
+    RESERVE_BYTES,
+    release_reserve,
+    reserve_space,
+    write_json,
+    write_summary,
+)
 from semiactive.trial.folder import (
     default_trial_dir,
     limits_record,
@@ -43,13 +50,7 @@ from semiactive.trial.metrics import METRIC_COLUMNS
 from semiactive.trial.ports import MonotonicClock
 from semiactive.trial.preflight import setpoint_warnings
 from semiactive.trial.realtime import realtime
-from semiactive.trial.recorder import (
-    COLUMNS,
-    CsvRecorder,
-    read_csv,
-    write_json,
-    write_summary,
-)
+from semiactive.trial.recorder import COLUMNS, CsvRecorder, read_csv
 from semiactive.trial.summary import summarise
 from semiactive.worlds.ur import DASHBOARD_PORT, RobotError, URBackend, parse_version
 
@@ -99,8 +100,26 @@ def open_sensor(cfg: Config, robot_host: str):
     return drv
 
 
+#: what ends a trial as Ctrl-C does: SIGINT, SIGTERM (``kill``, a service manager) and SIGHUP
+#: (the terminal or ssh session lost)
+HANDLED_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+class _NoRoom(ValueError):
+    """The trial folder cannot take the space the end of a trial needs (before any motion)."""
+
+
+def _say(*args, **kw) -> None:
+    """``print`` that a lost terminal (EIO after SIGHUP) or a closed pipe cannot break: what
+    the trial writes to its folder matters more than what it tells a gone operator."""
+    try:
+        print(*args, **kw)
+    except (OSError, ValueError):
+        pass
+
+
 class _Signals:
-    """SIGINT/SIGTERM handling (main thread only; restored on exit).
+    """SIGINT/SIGTERM/SIGHUP handling (main thread only; restored on exit).
 
     Before the motion (``deferred`` False) a signal raises KeyboardInterrupt at once: nothing
     moves yet, the connections are closed by the callers' ``finally``. Once ``deferred`` is
@@ -116,7 +135,7 @@ class _Signals:
 
     def __enter__(self) -> _Signals:
         if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
+            for sig in HANDLED_SIGNALS:
                 self._old[sig] = signal.signal(sig, self._handle)
         return self
 
@@ -315,7 +334,10 @@ def run_trial(cfg: Config, host: str, out_dir: str | Path | None = None, confirm
                     robot.preflight()
                 except RobotError as e:
                     return refuse(str(e))
-            code, summary = _run(cfg, robot, sensor, out, progress, sigs, source)
+            try:
+                code, summary = _run(cfg, robot, sensor, out, progress, sigs, source)
+            except _NoRoom as e:
+                return refuse(str(e))
         except KeyboardInterrupt:
             if sigs.deferred:  # pragma: no cover - the handler does not raise once deferred
                 raise
@@ -327,8 +349,8 @@ def run_trial(cfg: Config, host: str, out_dir: str | Path | None = None, confirm
     if after is not None and summary.get("samples"):
         after(cfg, out, host)
     if echo:
-        print(json.dumps(summary, indent=2, default=str))
-        print(f"{summary['stop_reason']}: trial folder {out}", file=sys.stderr)
+        _say(json.dumps(summary, indent=2, default=str))
+        _say(f"{summary['stop_reason']}: trial folder {out}", file=sys.stderr)
     return code, summary
 
 
@@ -348,9 +370,14 @@ def _trial_json(header: dict, cfg: Config, robot: URBackend, sensor,
 def _run(cfg: Config, robot: URBackend, sensor, out: Path, progress: bool, sigs: _Signals,
          source: tuple[str | None, list[str]]) -> tuple[int, dict]:
     estimator = build_estimator(cfg)
+    try:  # room for the last rows and the summary, whatever fills the disk meanwhile
+        reserve = reserve_space(out)
+    except OSError as e:
+        raise _NoRoom(f"{out}: cannot set {RESERVE_BYTES // 1024} KiB aside for the end of "
+                      f"the trial ({e.strerror or e}); nothing moved") from None
     sigs.deferred = True  # from here on a signal is counted: the loop stops the robot
     header = trial_header(cfg, "run", out, source[0], source[1])
-    rec = CsvRecorder(out / "trial.csv", flush_interval=FLUSH_INTERVAL)
+    rec = CsvRecorder(out / "trial.csv", flush_interval=FLUSH_INTERVAL, reserve=reserve)
     # written now so that a killed run leaves the configuration
     write_json(out / "trial.json", _trial_json(header, cfg, robot, sensor, None))
 
@@ -369,19 +396,20 @@ def _run(cfg: Config, robot: URBackend, sensor, out: Path, progress: bool, sigs:
                            progress=live.update if live.enabled else None, on_start=started,
                            heartbeat=guard.beat,
                            schedule_estimator=build_schedule_estimator(cfg))
+    release_reserve(reserve)  # its space is for what follows
     if outcome.error and outcome.stop_reason != "completed":
-        print(f"error: {outcome.error}", file=sys.stderr)
+        _say(f"error: {outcome.error}", file=sys.stderr)
     cols = read_csv(out / "trial.csv", METRIC_COLUMNS)
     summary = summarise(cfg, outcome, cols, "run", sigs.first)
     summary["robot"] = robot.host
     summary["controller_version"] = parse_version(robot.controller_version)
     line = write_summary(out / "summary.json", summary)
-    if line is not None:  # even the summary could not be written (disk full): say why here
-        print(line, file=sys.stderr)
+    if line is not None:  # the summary went beside the folder, or nowhere: say so here
+        _say(line, file=sys.stderr)
     try:
         write_json(out / "trial.json", _trial_json(header, cfg, robot, sensor, outcome))
     except OSError as e:
-        print(f"{out / 'trial.json'}: not updated ({e.strerror or e})", file=sys.stderr)
+        _say(f"{out / 'trial.json'}: not updated ({e.strerror or e})", file=sys.stderr)
     guard.done()
     if outcome.first_motion_t is None and outcome.stop_reason == "interrupted":
         return EXIT_REFUSED, summary  # interrupted before anything moved
